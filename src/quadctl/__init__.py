@@ -1,0 +1,19 @@
+"""quadctl: quadrotor simulation and nonlinear flight control.
+
+A verified, compiled reproduction of D. Lee, H. J. Kim, S. Sastry, "Feedback Linearization vs.
+Adaptive Sliding Mode Control for a Quadrotor Helicopter", IJCAS 7(3), 2009.
+
+>>> import quadctl
+>>> result = quadctl.simulate(quadctl.load_scenario("paper-fl"))
+>>> result.status, round(result.metrics["final_position_error_m"], 3)
+"""
+
+__version__ = "0.1.0"
+
+from quadctl.experiments.loader import ScenarioError, load_scenario, scenario_names
+from quadctl.experiments.schema import Scenario
+from quadctl.sim.engine import simulate
+from quadctl.sim.result import Result
+
+__all__ = ["Result", "Scenario", "ScenarioError", "load_scenario", "scenario_names", "simulate",
+           "__version__"]

@@ -1,0 +1,1 @@
+"""Metrics of runs and the paper's claims as checks."""

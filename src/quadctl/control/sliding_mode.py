@@ -1,0 +1,205 @@
+"""Adaptive sliding mode control with input augmentation, section 4 of Lee, Kim & Sastry (2009).
+
+The six outputs x, y, z, phi, theta, psi share the sliding surface S = e' + K e (eq. 28). The
+underactuated g(x) of (11) is squared up with the slack inputs u5, u6 (eqs. 26-27), and the
+augmented input (31) is, row by row (SPEC section 4),
+
+    r1 = u5_hat + x_d''  - k1 e'_x     - c1 sigma(s1)
+    r2 = u6_hat + y_d''  - k2 e'_y     - c2 sigma(s2)
+    r3 = g - g_r_hat + z_d'' - k3 e'_z - c3 sigma(s3)
+    r4 = phi_d''   - k4 e'_phi   - c4 sigma(s4)
+    r5 = theta_d'' - k5 e'_theta - c5 sigma(s5)
+    r6 = psi_d''   - k6 e'_psi   - c6 sigma(s6)
+
+with U = G^-1 r: u1 = r3 / (cos phi cos theta) (exact inverse; r3 for the paper's small-angle
+G^-1), u2 = r4 / l, u3 = r5 / l, u4 = r6. Rows 1-2 only define the slack values u5 = r1 - a_x u1,
+u6 = r2 - a_y u1: they never reach the rotors, and u5_hat, u6_hat are estimates to log and plot
+(Fig. 12), not actuators. The adaptation laws (33)-(34) are d(u5_hat)/dt = -gamma1 s1,
+d(u6_hat)/dt = -gamma2 s2, d(g_r_hat)/dt = +omega s3, integrated at the control rate.
+
+x and y are steered by the outer loop (36)-(37): phi_c = sat(e'_y + k_phi e_y) and
+theta_c = sat(-(e'_x + k_theta e_x)). Erratum (37): the paper prints theta_d = e'_x + k_theta e_x;
+since x'' ~ g theta that sign drives x away (kept as `literal37`). The commands pass through a
+critically damped second-order filter (natural frequency omega_f, discretised exactly) that
+supplies phi_d, phi_d', phi_d'' and theta's.
+
+The non-adaptive SMC of section 4.2 is this same law with gamma1 = gamma2 = omega = 0, so that the
+estimates stay at zero.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.linalg import expm
+
+SIGMA_LINEAR = 0
+SIGMA_SIGN = 1
+SIGMA_SAT = 2
+SIGMA_MODES = {"linear": SIGMA_LINEAR, "sign": SIGMA_SIGN, "sat": SIGMA_SAT}
+
+# Controller parameter vector.
+SM_K = 0            # K = diag(k1..k6): cp[0:6]
+SM_C = 6            # C = (c1..c6): cp[6:12]
+SM_KPHI = 12
+SM_KTHETA = 13
+SM_SIGMA = 14       # one of SIGMA_MODES
+SM_PHI = 15         # boundary-layer width Phi for sat(S/Phi)
+SM_EXACT = 16       # 1.0: exact G^-1 (u1 = r3 / (c phi c theta)); 0.0: the paper's small-angle G^-1
+SM_LIT37 = 17       # 1.0: the printed sign of (37)
+SM_ANGLE_MAX = 18   # saturation of phi_c, theta_c [rad]
+SM_U1MAX = 19       # upper clip of u1 [m/s^2]
+SM_GAMMA1 = 20      # adaptation gains of (33)-(34): Gamma = diag(gamma1, gamma2, 0, ...), Omega
+SM_GAMMA2 = 21
+SM_OMEGA = 22
+SM_G = 23           # model gravity
+SM_L = 24           # model arm length
+SM_AD = 25          # command filter transition matrix (row-major 2x2): cp[25:29]
+SM_BD = 29          # command filter input vector: cp[29:31]
+SM_WF = 31          # command filter natural frequency omega_f [rad/s]
+SM_T = 32           # control period [s]
+N_SM_PARAMS = 33
+# Controller state.
+SM_S_U5 = 0
+SM_S_U6 = 1
+SM_S_GR = 2
+SM_S_PHID = 3       # phi_d, phi_d'
+SM_S_THETAD = 5     # theta_d, theta_d'
+N_SM_STATE = 7
+SM_INTERNALS = ("s1", "s2", "s3", "s4", "s5", "s6", "r1", "r2", "u5_hat", "u6_hat", "g_r_hat",
+                "phi_d", "theta_d", "phi_c", "theta_c", "dphi_d", "dtheta_d")
+SM_GR_HAT_INDEX = SM_INTERNALS.index("g_r_hat")
+
+
+def command_filter(omega_f: float, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation of x'' = omega_f^2 (u - x) - 2 omega_f x' over one period T."""
+    A = np.array([[0.0, 1.0], [-omega_f**2, -2.0 * omega_f]])
+    B = np.array([[0.0], [omega_f**2]])
+    M = np.zeros((3, 3))
+    M[:2, :2] = A
+    M[:2, 2:] = B
+    E = expm(M * T)
+    return E[:2, :2], E[:2, 2]
+
+
+@njit(cache=True)
+def switching(s, mode, Phi):
+    """sigma(S): S itself (the paper's simulation), sign(S), or the boundary layer sat(S/Phi)."""
+    if mode == SIGMA_LINEAR:
+        return s
+    if mode == SIGMA_SIGN:
+        if s > 0.0:
+            return 1.0
+        if s < 0.0:
+            return -1.0
+        return 0.0
+    v = s / Phi
+    if v > 1.0:
+        return 1.0
+    if v < -1.0:
+        return -1.0
+    return v
+
+
+@njit(cache=True)
+def _sat(v, lim):
+    if v > lim:
+        return lim
+    if v < -lim:
+        return -lim
+    return v
+
+
+@njit(cache=True)
+def smc_step(cp, cs, t, y, r, u, internals, work):
+    """One control step of the (adaptive) sliding mode law (28), (31), (33)-(37)."""
+    mode = int(cp[SM_SIGMA])
+    Phi = cp[SM_PHI]
+    amax = cp[SM_ANGLE_MAX]
+    # Outer loop (36)-(37), (37) with its sign corrected unless literal37 is set.
+    ex = y[0] - r[0]
+    ey = y[1] - r[1]
+    dex = y[6] - r[3]
+    dey = y[7] - r[4]
+    phi_c = _sat(dey + cp[SM_KPHI] * ey, amax)
+    if cp[SM_LIT37] != 0.0:
+        theta_c = _sat(dex + cp[SM_KTHETA] * ex, amax)
+    else:
+        theta_c = _sat(-(dex + cp[SM_KTHETA] * ex), amax)
+    # Command filter: current output and its derivatives.
+    wf = cp[SM_WF]
+    phi_d = cs[SM_S_PHID]
+    dphi_d = cs[SM_S_PHID + 1]
+    theta_d = cs[SM_S_THETAD]
+    dtheta_d = cs[SM_S_THETAD + 1]
+    ddphi_d = wf * wf * (phi_c - phi_d) - 2.0 * wf * dphi_d
+    ddtheta_d = wf * wf * (theta_c - theta_d) - 2.0 * wf * dtheta_d
+    # Desired values and their first two derivatives for the six outputs.
+    xd = work[0:6]
+    dxd = work[6:12]
+    ddxd = work[12:18]
+    for a in range(3):
+        xd[a] = r[a]
+        dxd[a] = r[3 + a]
+        ddxd[a] = r[6 + a]
+    xd[3] = phi_d
+    dxd[3] = dphi_d
+    ddxd[3] = ddphi_d
+    xd[4] = theta_d
+    dxd[4] = dtheta_d
+    ddxd[4] = ddtheta_d
+    xd[5] = r[15]
+    dxd[5] = r[16]
+    ddxd[5] = r[17]
+    rr = work[18:24]
+    for i in range(6):
+        e = y[i] - xd[i]
+        de = y[6 + i] - dxd[i]
+        s = de + cp[SM_K + i] * e                                           # (28)
+        internals[i] = s
+        rr[i] = ddxd[i] - cp[SM_K + i] * de - cp[SM_C + i] * switching(s, mode, Phi)
+    rr[0] += cs[SM_S_U5]
+    rr[1] += cs[SM_S_U6]
+    rr[2] += cp[SM_G] - cs[SM_S_GR]
+    # U = G^-1 r, (31).
+    if cp[SM_EXACT] != 0.0:
+        u1 = rr[2] / (math.cos(y[3]) * math.cos(y[4]))
+    else:
+        u1 = rr[2]
+    if u1 < 0.0:
+        u1 = 0.0
+    elif u1 > cp[SM_U1MAX]:
+        u1 = cp[SM_U1MAX]
+    u[0] = u1
+    u[1] = rr[3] / cp[SM_L]
+    u[2] = rr[4] / cp[SM_L]
+    u[3] = rr[5]
+    internals[6] = rr[0]
+    internals[7] = rr[1]
+    internals[8] = cs[SM_S_U5]
+    internals[9] = cs[SM_S_U6]
+    internals[10] = cs[SM_S_GR]
+    internals[11] = phi_d
+    internals[12] = theta_d
+    internals[13] = phi_c
+    internals[14] = theta_c
+    internals[15] = dphi_d
+    internals[16] = dtheta_d
+    # Adaptation (33)-(34), explicit Euler at the control rate.
+    T = cp[SM_T]
+    cs[SM_S_U5] -= cp[SM_GAMMA1] * internals[0] * T
+    cs[SM_S_U6] -= cp[SM_GAMMA2] * internals[1] * T
+    cs[SM_S_GR] += cp[SM_OMEGA] * internals[2] * T
+    # Advance the command filters exactly over one period with the command held.
+    a00 = cp[SM_AD]
+    a01 = cp[SM_AD + 1]
+    a10 = cp[SM_AD + 2]
+    a11 = cp[SM_AD + 3]
+    b0 = cp[SM_BD]
+    b1 = cp[SM_BD + 1]
+    cs[SM_S_PHID] = a00 * phi_d + a01 * dphi_d + b0 * phi_c
+    cs[SM_S_PHID + 1] = a10 * phi_d + a11 * dphi_d + b1 * phi_c
+    cs[SM_S_THETAD] = a00 * theta_d + a01 * dtheta_d + b0 * theta_c
+    cs[SM_S_THETAD + 1] = a10 * theta_d + a11 * dtheta_d + b1 * theta_c

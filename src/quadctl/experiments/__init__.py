@@ -1,0 +1,1 @@
+"""Scenario schema, the named scenarios (TOML) shipped with quadctl, and sweeps."""

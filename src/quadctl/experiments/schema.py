@@ -1,0 +1,50 @@
+"""The scenario: everything one run needs, validated (pydantic) and immutable.
+
+A scenario is a TOML file with the sections [plant], [model], [mission], [sensor], [sim] and
+[controller] (whose `kind` selects "fl", "asmc" or "smc"). Every key is optional and defaults to
+the paper's value or the SPEC default; unknown keys are errors.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Union
+
+from pydantic import Field
+
+from quadctl._params import Params
+from quadctl.control.params import FLParams, SMCParams
+from quadctl.plant.params import ModelParams, PlantParams
+from quadctl.reference.smoothstep import Mission
+from quadctl.sensors.estimation import SensorParams
+from quadctl.sim.params import SimParams
+
+ControllerParams = Annotated[Union[FLParams, SMCParams], Field(discriminator="kind")]
+
+
+class Scenario(Params):
+    """One experiment: vehicle, controller's model, mission, sensor, simulation and controller.
+
+    Attributes
+    ----------
+    name : str
+        Short identifier (named scenarios use their file name).
+    description : str
+        One line saying what the scenario shows.
+    figures : str
+        Which set of figures `quadctl simulate` writes: "fl" (Figs. 3-5 layout), "smc"
+        (Figs. 6-13 layout) or "auto" (by controller kind).
+    """
+
+    name: str = "custom"
+    description: str = ""
+    figures: str = "auto"
+    plant: PlantParams = PlantParams()
+    model: ModelParams = ModelParams()
+    mission: Mission = Mission()
+    sensor: SensorParams = SensorParams()
+    sim: SimParams = SimParams()
+    controller: ControllerParams = FLParams()
+
+    @property
+    def duration(self) -> float:
+        return self.sim.duration if self.sim.duration is not None else self.mission.duration

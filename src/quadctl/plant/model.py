@@ -1,0 +1,84 @@
+"""The quadrotor vector field, eqs. (5)-(10) with the ground effect (3) of Lee, Kim & Sastry (2009).
+
+State order: ``[x, y, z, phi, theta, psi, dx, dy, dz, dphi, dtheta, dpsi]``; input
+``u = [u1, u2, u3, u4]`` of eq. (4). The functions here are pure and compiled with numba so that
+the simulator's hot loop can call them; they also run from plain Python.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from quadctl.plant.params import PP_A, PP_G, PP_GE, PP_L, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0, PP_ZCG
+
+N_STATE = 12
+N_INPUT = 4
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "dx", "dy", "dz", "dphi", "dtheta", "dpsi")
+INPUT_NAMES = ("u1", "u2", "u3", "u4")
+
+
+@njit(cache=True)
+def ground_effect(z, A, z_cg, z0):
+    """Ground-effect acceleration g_r(z) of eq. (3) [m/s^2]; zero outside 0 < z <= z0."""
+    if z > 0.0 and z <= z0:
+        return A / ((z + z_cg) * (z + z_cg)) - A / ((z0 + z_cg) * (z0 + z_cg))
+    return 0.0
+
+
+@njit(cache=True)
+def vector_field(t, x, u, p, xdot):
+    """Write dx/dt of eqs. (5)-(10) into `xdot` (allocation-free, for the hot loop).
+
+    `p` is the flat vector of `PlantParams.to_array`; the input scales p[PP_S1..PP_S4] model a
+    controller whose nominal mass/inertia differ from the vehicle's (1.0 by default).
+    """
+    phi = x[3]
+    theta = x[4]
+    psi = x[5]
+    cph = math.cos(phi)
+    sph = math.sin(phi)
+    cth = math.cos(theta)
+    sth = math.sin(theta)
+    cps = math.cos(psi)
+    sps = math.sin(psi)
+    u1 = u[0] * p[PP_S1]
+    gr = 0.0
+    if p[PP_GE] != 0.0:
+        gr = ground_effect(x[2], p[PP_A], p[PP_ZCG], p[PP_Z0])
+    xdot[0] = x[6]
+    xdot[1] = x[7]
+    xdot[2] = x[8]
+    xdot[3] = x[9]
+    xdot[4] = x[10]
+    xdot[5] = x[11]
+    xdot[6] = u1 * (cph * sth * cps + sph * sps)          # (5)
+    xdot[7] = u1 * (cph * sth * sps - sph * cps)          # (6)
+    xdot[8] = u1 * cph * cth - p[PP_G] + gr               # (7)
+    xdot[9] = u[1] * p[PP_S2] * p[PP_L]                   # (8)
+    xdot[10] = u[2] * p[PP_S3] * p[PP_L]                  # (9)
+    xdot[11] = u[3] * p[PP_S4]                            # (10)
+
+
+def f(t, x, u, p):
+    """Allocating convenience form of `vector_field`: returns dx/dt (for scipy and tests)."""
+    xdot = np.empty(N_STATE)
+    vector_field(t, np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64),
+                 np.asarray(p, dtype=np.float64), xdot)
+    return xdot
+
+
+def small_angle_accelerations(x, u, g=9.81, l=1.0):
+    """Design model (14)-(19): the small-angle, ground-effect-free accelerations used by FL."""
+    phi, theta = x[3], x[4]
+    u1, u2, u3, u4 = u
+    return np.array([
+        u1 * np.sin(theta),                       # (14)
+        -u1 * np.sin(phi),                        # (15)
+        u1 * np.cos(phi) * np.cos(theta) - g,     # (16)
+        u2 * l,                                   # (17)
+        u3 * l,                                   # (18)
+        u4,                                       # (19)
+    ])

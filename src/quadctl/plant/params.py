@@ -1,0 +1,118 @@
+"""Physical parameters of the quadrotor of Lee, Kim & Sastry (2009).
+
+Every number cites where it comes from: the paper's parameter block under eq. (45), or a
+default settled in ``SPEC.md`` section 1 where the paper is silent.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import numpy as np
+from pydantic import Field
+
+from quadctl._params import Params
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+# Layout of the flat float64 parameter vector read by the compiled plant (`plant.model`).
+PP_G = 0          # gravity [m/s^2]
+PP_L = 1          # arm length l [m]
+PP_A = 2          # ground-effect constant A [m^3/s^2]
+PP_ZCG = 3        # z_cg [m]
+PP_Z0 = 4         # ground-effect ceiling z0 [m]
+PP_GE = 5         # 1.0 if the ground effect (3) is on, else 0.0
+PP_S1 = 6         # input scales: model value / true value, for u1..u4 (1.0 when the
+PP_S2 = 7         # controller's model is exact; see `input_scales`)
+PP_S3 = 8
+PP_S4 = 9
+N_PLANT_PARAMS = 10
+
+
+class PlantParams(Params):
+    """The true vehicle that the simulator integrates.
+
+    Attributes
+    ----------
+    mass : float
+        Vehicle mass m [kg]; eq. (45) block: 2.5.
+    J1, J2, J3 : float
+        Moments of inertia about the body x, y, z axes [N s^2/rad]; eq. (45) block: 2, 2, 3.
+    l : float
+        Arm length, centre to rotor [m]; eq. (45) block: 1.
+    g : float
+        Gravity [m/s^2]; eq. (45) block: 9.81.
+    A : float
+        Ground-effect constant of eq. (3); eq. (45) block: 0.4668.
+    z0 : float
+        Altitude below which the ground effect acts [m]; eq. (45) block: 2.
+    z_cg : float
+        z component of the centre of gravity in eq. (3) [m]; not in the paper. SPEC default 0.5,
+        which gives g_r(0+) = 1.79 m/s^2 (z_cg = 0.1 would give an absurd 46.6 m/s^2).
+    rho : float
+        Force-to-moment scaling factor of eqs. (2), (4) [m]; not in the paper, SPEC default 0.05.
+        Used only to map u to rotor forces (the mixer).
+    ground_effect : bool
+        Whether the ground-effect term g_r(z) of eq. (3) enters eq. (7).
+    """
+
+    mass: Positive = 2.5
+    J1: Positive = 2.0
+    J2: Positive = 2.0
+    J3: Positive = 3.0
+    l: Positive = 1.0
+    g: NonNegative = 9.81
+    A: NonNegative = 0.4668
+    z0: Positive = 2.0
+    z_cg: Positive = 0.5
+    rho: Positive = 0.05
+    ground_effect: bool = False
+
+    def to_array(self, model: "ModelParams | None" = None) -> np.ndarray:
+        """Flat vector for the compiled plant; `model` is what the controller believes."""
+        p = np.zeros(N_PLANT_PARAMS)
+        p[PP_G] = self.g
+        p[PP_L] = self.l
+        p[PP_A] = self.A
+        p[PP_ZCG] = self.z_cg
+        p[PP_Z0] = self.z0
+        p[PP_GE] = 1.0 if self.ground_effect else 0.0
+        p[PP_S1:PP_S4 + 1] = input_scales(self, model or ModelParams.from_plant(self))
+        return p
+
+
+class ModelParams(Params):
+    """What the controller knows of the vehicle (its nominal model).
+
+    The inputs u of eq. (4) are normalised by m and J. A controller computes u with its nominal
+    m, J, l; the rotors then produce forces from that nominal model, and the true vehicle responds
+    with its own m, J, l. By default the model equals the paper's vehicle exactly.
+    """
+
+    mass: Positive = 2.5
+    J1: Positive = 2.0
+    J2: Positive = 2.0
+    J3: Positive = 3.0
+    l: Positive = 1.0
+    g: NonNegative = 9.81
+
+    @classmethod
+    def from_plant(cls, plant: PlantParams) -> "ModelParams":
+        return cls(mass=plant.mass, J1=plant.J1, J2=plant.J2, J3=plant.J3, l=plant.l, g=plant.g)
+
+
+def input_scales(plant: PlantParams, model: ModelParams) -> np.ndarray:
+    """Factors by which the true vehicle's response to u differs from the model's.
+
+    With forces F = mixer_model(u), the true eq. (4) gives u_true = (m_model/m) u1, ... so that
+    xdd = u1_true (...) and phidd = l_true u2_true. Exactly 1.0 when model == plant.
+    """
+    return np.array(
+        [
+            model.mass / plant.mass,
+            model.J1 / plant.J1,
+            model.J2 / plant.J2,
+            model.J3 / plant.J3,
+        ]
+    )

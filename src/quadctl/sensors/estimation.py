@@ -1,0 +1,122 @@
+"""Measurement and rate estimation (paper section 4.3; SPEC section 5).
+
+The six configuration outputs q = [x, y, z, phi, theta, psi] are measured with additive noise
+(eqs. (40)-(41)); their rates are either taken from the true state (a perfect sensor), or
+estimated from the noisy measurements by a Tustin-discretised dirty derivative s/(tau_v s + 1)
+followed by a saturation (the paper's "first order filter and saturation"), or by a raw backward
+difference. The noise itself is drawn before the run (`draw_noise`) so that results do not depend
+on how the loop is compiled or batched.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field
+
+from quadctl._params import Params
+
+RATES_TRUE = 0
+RATES_FILTERED = 1
+RATES_RAW = 2
+RATE_MODES = {"true": RATES_TRUE, "filtered": RATES_FILTERED, "raw": RATES_RAW}
+
+# Layout of the flat sensor parameter vector.
+SP_MODE = 0        # one of RATE_MODES
+SP_A = 1           # Tustin coefficient on the input difference: 2 / (2 tau_v + T)
+SP_B = 2           # Tustin coefficient on the previous output: (2 tau_v - T) / (2 tau_v + T)
+SP_VMAX = 3        # saturation of estimated linear velocities [m/s]
+SP_WMAX = 4        # saturation of estimated angular rates [rad/s]
+N_SENSOR_PARAMS = 5
+N_SENSOR_STATE = 12   # previous measurement (6) and previous rate estimate (6)
+N_MEAS = 12           # [q_m (6), qdot_m (6)]
+
+
+class SensorParams(Params):
+    """Sensor noise and rate estimation.
+
+    Attributes
+    ----------
+    sigma_position : float
+        Standard deviation of the noise on x, y, z [m]; paper section 5: 0.05 (noise runs).
+    sigma_angle : float
+        Standard deviation of the noise on phi, theta, psi [rad]; paper section 5: 0.01.
+    rates : str
+        "true" (rates from the true state), "filtered" (dirty derivative) or "raw"
+        (backward difference of the noisy measurement).
+    tau_v : float
+        Time constant of the dirty derivative s/(tau_v s + 1) [s]; SPEC default 0.05.
+    velocity_limit : float
+        Saturation of the estimated linear velocities [m/s]; SPEC default 20.
+    rate_limit : float
+        Saturation of the estimated angular rates [rad/s]; SPEC default 10.
+    """
+
+    sigma_position: Annotated[float, Field(ge=0)] = 0.0
+    sigma_angle: Annotated[float, Field(ge=0)] = 0.0
+    rates: Literal["true", "filtered", "raw"] = "true"
+    tau_v: Annotated[float, Field(gt=0)] = 0.05
+    velocity_limit: Annotated[float, Field(gt=0)] = 20.0
+    rate_limit: Annotated[float, Field(gt=0)] = 10.0
+
+    @property
+    def noisy(self) -> bool:
+        return self.sigma_position > 0.0 or self.sigma_angle > 0.0
+
+    def to_array(self, control_period: float) -> np.ndarray:
+        T = control_period
+        p = np.zeros(N_SENSOR_PARAMS)
+        p[SP_MODE] = RATE_MODES[self.rates]
+        if self.rates == "raw":
+            p[SP_A], p[SP_B] = 1.0 / T, 0.0
+        else:
+            p[SP_A] = 2.0 / (2.0 * self.tau_v + T)
+            p[SP_B] = (2.0 * self.tau_v - T) / (2.0 * self.tau_v + T)
+        p[SP_VMAX] = self.velocity_limit
+        p[SP_WMAX] = self.rate_limit
+        return p
+
+    def sigmas(self) -> np.ndarray:
+        return np.array([self.sigma_position] * 3 + [self.sigma_angle] * 3)
+
+
+def draw_noise(rng: np.random.Generator, n_samples: int, sensor: SensorParams) -> np.ndarray:
+    """Measurement noise E of eq. (40) for every control step: (n_samples, 6), seeded by `rng`."""
+    if not sensor.noisy:
+        return np.zeros((n_samples, 6))
+    return rng.standard_normal((n_samples, 6)) * sensor.sigmas()
+
+
+@njit(cache=True)
+def sensor_init(x0, s):
+    """Sensor state at t = 0: the previous measurement is the initial configuration, at rest."""
+    for i in range(6):
+        s[i] = x0[i]
+        s[6 + i] = 0.0
+
+
+@njit(cache=True)
+def measure(x, noise_k, p, s, y, first):
+    """Measurement y = [q + E, qdot_hat] (eq. (41)) and the update of the rate estimator state s."""
+    mode = int(p[SP_MODE])
+    for i in range(6):
+        y[i] = x[i] + noise_k[i]
+    if mode == RATES_TRUE:
+        for i in range(6):
+            y[6 + i] = x[6 + i]
+        return
+    for i in range(6):
+        if first:
+            v = 0.0
+        else:
+            v = p[SP_A] * (y[i] - s[i]) + p[SP_B] * s[6 + i]
+        lim = p[SP_VMAX] if i < 3 else p[SP_WMAX]
+        if v > lim:
+            v = lim
+        elif v < -lim:
+            v = -lim
+        s[i] = y[i]
+        s[6 + i] = v
+        y[6 + i] = v

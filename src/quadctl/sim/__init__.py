@@ -1,0 +1,1 @@
+"""The fixed-step engine (SPEC section 7), its result object, and batches."""

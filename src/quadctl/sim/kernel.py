@@ -1,0 +1,196 @@
+"""The compiled fixed-step engine (SPEC section 7).
+
+Data flow per control step k (t = k T): termination check on the true state -> reference(t) ->
+sensor(x, noise[k]) -> controller step -> record row k -> n_sub classic RK4 steps of the plant with
+the input held (zero-order hold). Everything here is plain scalar numba code over flat float64
+arrays, free of Python objects, so the single run and the batch kernel share it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from quadctl.control.feedback_linearization import fl_step
+from quadctl.control.params import KIND_FL
+from quadctl.control.sliding_mode import smc_step
+from quadctl.plant.model import ground_effect, vector_field
+from quadctl.plant.params import PP_A, PP_G, PP_GE, PP_Z0, PP_ZCG
+from quadctl.reference.smoothstep import N_REF, reference_at
+from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE, measure, sensor_init
+
+STATUS_COMPLETED = 0
+STATUS_NONFINITE_STATE = 1
+STATUS_ATTITUDE = 2
+STATUS_POSITION = 3
+STATUS_NONFINITE_INPUT = 4
+REASONS = {
+    STATUS_COMPLETED: "mission time reached",
+    STATUS_NONFINITE_STATE: "non-finite state",
+    STATUS_ATTITUDE: "|phi| or |theta| reached 90 deg",
+    STATUS_POSITION: "position error exceeded the limit",
+    STATUS_NONFINITE_INPUT: "non-finite control input",
+}
+
+# Online metrics accumulated by the kernel (one implementation for single runs and batches).
+M_SSE_X = 0          # sum of squared tracking errors x, y, z over rows
+M_SSE_Y = 1
+M_SSE_Z = 2
+M_ROWS = 3           # rows recorded
+M_MIN_Z = 4          # min true z [m]
+M_MAX_TILT_5 = 5     # max(|phi|, |theta|) for t >= 5 s [rad]
+M_SS_U1G = 6         # sum (u1 - g)^2
+M_TV_U2 = 7          # total variation of u2
+M_TV_U3 = 8          # total variation of u3
+M_GR_ERR = 9         # sum |g_r(z) - g_r_hat| over the last `tail` seconds
+M_GR_N = 10          # rows in that window
+M_FINAL_ERR = 11     # |p - p_d| at the last row [m]
+M_FINAL_Z = 12       # z at the last row [m]
+M_MAX_ERR = 13       # max |p - p_d| [m]
+M_T_END = 14         # time of the last row, or of the divergence [s]
+N_METRICS = 15
+WORK_SIZE = 32
+
+
+@njit(cache=True)
+def controller_step(kind, cp, cs, t, y, r, u, internals, work):
+    """Dispatch to a controller's step; add new controllers here, not in the loop."""
+    if kind == KIND_FL:
+        fl_step(cp, cs, t, y, r, u, internals, work)
+    else:
+        smc_step(cp, cs, t, y, r, u, internals, work)
+
+
+@njit(cache=True)
+def rk4_step(t, x, u, p, h, k1, k2, k3, k4, xt):
+    """One classic RK4 step of the plant from t to t + h with u held; x is updated in place."""
+    n = x.shape[0]
+    vector_field(t, x, u, p, k1)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k1[i]
+    vector_field(t + 0.5 * h, xt, u, p, k2)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k2[i]
+    vector_field(t + 0.5 * h, xt, u, p, k3)
+    for i in range(n):
+        xt[i] = x[i] + h * k3[i]
+    vector_field(t + h, xt, u, p, k4)
+    for i in range(n):
+        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind, ctrl_p, ctrl_s,
+                n_int, gr_index, dt, n_sub, n_ctrl, pos_limit, tilt_from, tail, record,
+                out_x, out_ref, out_meas, out_u, out_int, metrics, final_x, final_u, final_int):
+    """Simulate one mission; returns (status, rows written).
+
+    `ctrl_s` is the controller's initial state and is advanced in place. When `record` is set,
+    row k of out_* receives the true state, reference, measurement, applied input and controller
+    internals at t = k T (out_* have n_ctrl + 1 rows). `metrics` (N_METRICS) is always filled.
+    """
+    Tc = n_sub * dt
+    x = x0.copy()
+    r = np.zeros(N_REF)
+    y = np.zeros(N_MEAS)
+    s_sens = np.zeros(N_SENSOR_STATE)
+    u = np.zeros(4)
+    internals = np.zeros(max(n_int, 1))
+    work = np.zeros(WORK_SIZE)
+    k1 = np.empty(12)
+    k2 = np.empty(12)
+    k3 = np.empty(12)
+    k4 = np.empty(12)
+    xt = np.empty(12)
+    sensor_init(x0, s_sens)
+    for i in range(N_METRICS):
+        metrics[i] = 0.0
+    metrics[M_MIN_Z] = np.inf
+    g = plant_p[PP_G]
+    ge_on = plant_p[PP_GE] != 0.0
+    t_total = n_ctrl * Tc
+    half_pi = 0.5 * math.pi
+    status = STATUS_COMPLETED
+    rows = 0
+    u2_prev = 0.0
+    u3_prev = 0.0
+    for k in range(n_ctrl + 1):
+        t = k * Tc
+        finite = True
+        for i in range(12):
+            if not math.isfinite(x[i]):
+                finite = False
+        if not finite:
+            status = STATUS_NONFINITE_STATE
+        elif abs(x[3]) >= half_pi or abs(x[4]) >= half_pi:
+            status = STATUS_ATTITUDE
+        reference_at(t, waypoints, knots, psi_d, r)
+        ex = x[0] - r[0]
+        ey = x[1] - r[1]
+        ez = x[2] - r[2]
+        err = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if status == STATUS_COMPLETED and not err <= pos_limit:
+            status = STATUS_POSITION
+        if status != STATUS_COMPLETED:
+            metrics[M_T_END] = t
+            break
+        measure(x, noise[k], sensor_p, s_sens, y, k == 0)
+        controller_step(ctrl_kind, ctrl_p, ctrl_s, t, y, r, u, internals, work)
+        if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
+                and math.isfinite(u[3])):
+            status = STATUS_NONFINITE_INPUT
+            metrics[M_T_END] = t
+            break
+        if record:
+            for i in range(12):
+                out_x[k, i] = x[i]
+                out_meas[k, i] = y[i]
+            for i in range(N_REF):
+                out_ref[k, i] = r[i]
+            for i in range(4):
+                out_u[k, i] = u[i]
+            for i in range(n_int):
+                out_int[k, i] = internals[i]
+        # Online metrics.
+        metrics[M_SSE_X] += ex * ex
+        metrics[M_SSE_Y] += ey * ey
+        metrics[M_SSE_Z] += ez * ez
+        metrics[M_ROWS] += 1.0
+        if x[2] < metrics[M_MIN_Z]:
+            metrics[M_MIN_Z] = x[2]
+        if t >= tilt_from - 1e-9 * Tc:
+            tilt = max(abs(x[3]), abs(x[4]))
+            if tilt > metrics[M_MAX_TILT_5]:
+                metrics[M_MAX_TILT_5] = tilt
+        metrics[M_SS_U1G] += (u[0] - g) * (u[0] - g)
+        if k > 0:
+            metrics[M_TV_U2] += abs(u[1] - u2_prev)
+            metrics[M_TV_U3] += abs(u[2] - u3_prev)
+        u2_prev = u[1]
+        u3_prev = u[2]
+        if gr_index >= 0 and t >= t_total - tail - 1e-9 * Tc:
+            gr = 0.0
+            if ge_on:
+                gr = ground_effect(x[2], plant_p[PP_A], plant_p[PP_ZCG], plant_p[PP_Z0])
+            metrics[M_GR_ERR] += abs(gr - internals[gr_index])
+            metrics[M_GR_N] += 1.0
+        if err > metrics[M_MAX_ERR]:
+            metrics[M_MAX_ERR] = err
+        metrics[M_FINAL_ERR] = err
+        metrics[M_FINAL_Z] = x[2]
+        metrics[M_T_END] = t
+        for i in range(12):
+            final_x[i] = x[i]
+        for i in range(4):
+            final_u[i] = u[i]
+        for i in range(n_int):
+            final_int[i] = internals[i]
+        rows = k + 1
+        if k == n_ctrl:
+            break
+        # Plant: n_sub RK4 steps with u held over the control period.
+        for j in range(n_sub):
+            rk4_step(t + j * dt, x, u, plant_p, dt, k1, k2, k3, k4, xt)
+    return status, rows

@@ -1,0 +1,198 @@
+"""The result of one run: time series, status, seed, scenario, metrics; saving and tables."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from quadctl.plant.mixer import inputs_to_forces
+from quadctl.plant.model import INPUT_NAMES, STATE_NAMES
+from quadctl.plant.model import ground_effect as _ground_effect
+
+REF_COLUMNS = ("x_d", "y_d", "z_d", "psi_d", "dx_d", "dy_d", "dz_d")
+_REF_INDEX = (0, 1, 2, 15, 3, 4, 5)
+MEAS_COLUMNS = tuple(f"{n}_m" for n in STATE_NAMES)
+FORCE_COLUMNS = ("F1", "F2", "F3", "F4")
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """One simulated run.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The validated scenario that was run.
+    seed : int
+        Seed of the run's random generator.
+    status_code : int
+        0 completed; otherwise the kernel's divergence code (see `reason`).
+    t : ndarray (n,)
+        Control-step times [s]; row k holds values at t[k].
+    x : ndarray (n, 12)
+        True state [x, y, z, phi, theta, psi, dx, dy, dz, dphi, dtheta, dpsi] at t (SI, rad).
+    reference : ndarray (n, 18)
+        p_d, p_d', p_d'', p_d''', p_d'''' (3 each), psi_d, psi_d', psi_d''.
+    measurement : ndarray (n, 12)
+        Measured configuration (with noise) and the estimated rates the controller saw.
+    u : ndarray (n, 4)
+        Input [u1, u2, u3, u4] applied from t[k] until t[k+1].
+    internals : ndarray (n, m)
+        The controller's internals, named by `internal_names`.
+    kernel_metrics : ndarray
+        The kernel's online accumulators (see `quadctl.analysis.metrics`).
+    """
+
+    scenario: object
+    seed: int
+    status_code: int
+    t: np.ndarray
+    x: np.ndarray
+    reference: np.ndarray
+    measurement: np.ndarray
+    u: np.ndarray
+    internals: np.ndarray
+    kernel_metrics: np.ndarray = field(repr=False)
+
+    @property
+    def status(self) -> str:
+        """"completed" or "diverged"."""
+        return "completed" if self.status_code == 0 else "diverged"
+
+    @property
+    def reason(self) -> str:
+        from quadctl.sim.kernel import REASONS
+
+        return REASONS[self.status_code]
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last row, or the time at which divergence was detected [s]."""
+        from quadctl.sim.kernel import M_T_END
+
+        return float(self.kernel_metrics[M_T_END])
+
+    @property
+    def controller(self) -> str:
+        return self.scenario.controller.name
+
+    @property
+    def internal_names(self) -> tuple:
+        return tuple(self.scenario.controller.internals)
+
+    def internal(self, name: str) -> np.ndarray:
+        """One controller internal by name (e.g. "g_r_hat", "s3", "u1_dot")."""
+        return self.internals[:, self.internal_names.index(name)]
+
+    @cached_property
+    def derived(self) -> dict:
+        """Signals computed from the record: true ground effect g_r at the true z, rotor forces
+        F1..F4 by the mixer (inverse of eq. 4), and for sliding mode the true slack inputs u5, u6."""
+        p = self.scenario.plant
+        z = self.x[:, 2]
+        gr = np.array([_ground_effect(zi, p.A, p.z_cg, p.z0) for zi in z]) if p.ground_effect \
+            else np.zeros_like(z)
+        out = {"g_r": gr}
+        # The rotors realise u through the controller's nominal model (mass, inertia).
+        F = inputs_to_forces(self.u, p.model_copy(update=self.scenario.model.model_dump()))
+        for i, name in enumerate(FORCE_COLUMNS):
+            out[name] = F[:, i]
+        if "r1" in self.internal_names:
+            from quadctl.analysis.metrics import slack_values
+
+            u5, u6 = slack_values(self.x, self.u[:, 0], self.internal("r1"), self.internal("r2"))
+            out["u5"] = u5
+            out["u6"] = u6
+        return out
+
+    @cached_property
+    def metrics(self) -> dict:
+        """Summary metrics (see README, "summary.json")."""
+        from quadctl.analysis.metrics import summary_metrics
+
+        n = len(self.t)
+        last = slice(n - 1, n) if n else slice(0, 0)
+        fx = self.x[last][0] if n else np.full(12, np.nan)
+        fu = self.u[last][0] if n else np.full(4, np.nan)
+        fi = self.internals[last][0] if n else np.full(len(self.internal_names), np.nan)
+        return summary_metrics(self.kernel_metrics, self.scenario.controller, fx, fu, fi)
+
+    def columns(self) -> dict:
+        """All time-series columns, in the order of timeseries.csv."""
+        cols = {"t": self.t}
+        for i, n in enumerate(STATE_NAMES):
+            cols[n] = self.x[:, i]
+        for n, i in zip(REF_COLUMNS, _REF_INDEX):
+            cols[n] = self.reference[:, i]
+        for i, n in enumerate(MEAS_COLUMNS):
+            cols[n] = self.measurement[:, i]
+        for i, n in enumerate(INPUT_NAMES):
+            cols[n] = self.u[:, i]
+        for n in FORCE_COLUMNS + ("g_r",):
+            cols[n] = self.derived[n]
+        for i, n in enumerate(self.internal_names):
+            cols[n] = self.internals[:, i]
+        for n in ("u5", "u6"):
+            if n in self.derived:
+                cols[n] = self.derived[n]
+        return cols
+
+    def to_dataframe(self):
+        """The time series as a pandas DataFrame (columns as in timeseries.csv)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.columns())
+
+    def summary(self) -> dict:
+        """The content of summary.json."""
+        return {
+            "scenario": self.scenario.name,
+            "controller": self.controller,
+            "seed": self.seed,
+            "status": self.status,
+            "reason": self.reason,
+            "t_end": self.t_end,
+            "metrics": {k: (None if math.isnan(v) else v) for k, v in self.metrics.items()},
+            "quadctl_version": _version(),
+        }
+
+    def save(self, directory, *, figures: bool = False) -> Path:
+        """Write timeseries.csv, summary.json and scenario.json (and figures) into `directory`.
+
+        Files are written to temporary names and renamed, so an interrupted save leaves no
+        half-written output.
+        """
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        cols = self.columns()
+        header = ",".join(cols)
+        data = np.column_stack(list(cols.values())) if len(self.t) else np.zeros((0, len(cols)))
+        _atomic(d / "timeseries.csv", lambda f: np.savetxt(f, data, delimiter=",", header=header,
+                                                             comments="", fmt="%.10g"))
+        _atomic(d / "summary.json",
+                lambda f: f.write(json.dumps(self.summary(), indent=2).encode()))
+        _atomic(d / "scenario.json",
+                lambda f: f.write(self.scenario.model_dump_json(indent=2).encode()))
+        if figures:
+            from quadctl.plotting.figures import run_figures
+
+            run_figures(self, d)
+        return d
+
+
+def _atomic(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "wb") as f:
+        write(f)
+    tmp.replace(path)
+
+
+def _version() -> str:
+    from quadctl import __version__
+
+    return __version__

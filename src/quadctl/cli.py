@@ -88,6 +88,62 @@ def simulate_cmd(scenario, seed, sets, out, no_figures):
     click.echo(f"  wrote {out}/")
 
 
+@cli.command("reproduce")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("report"),
+              show_default=True, help="Report directory (replaced as a whole when done).")
+@click.option("--seeds", type=click.IntRange(min=1), default=5, show_default=True,
+              help="Seeds per scenario with sensor noise (0 .. N-1).")
+@click.option("--strict", is_flag=True, help="Exit with code 1 if any claim fails.")
+@click.option("--criterion", "criteria", multiple=True, metavar="NAME=VALUE",
+              help="Override a claim threshold (see quadctl.analysis.claims.DEFAULT_THRESHOLDS), "
+                   "e.g. --criterion final_error_m=0.01.")
+@click.option("--formats", default="png,svg", show_default=True,
+              help="Figure formats, comma separated (png, svg, pdf).")
+def reproduce_cmd(out, seeds, strict, criteria, formats):
+    """Run the paper's whole study, check every claim, and write the report."""
+    import time
+
+    from quadctl.analysis.claims import DEFAULT_THRESHOLDS
+    from quadctl.analysis.report import fmt_measured, write_report
+    from quadctl.experiments.reproduce import run_study
+
+    thresholds = {}
+    for item in criteria:
+        key, sep, value = item.partition("=")
+        if not sep or key not in DEFAULT_THRESHOLDS:
+            raise UserError(f"--criterion '{item}': expected NAME=VALUE with NAME one of "
+                            f"{', '.join(DEFAULT_THRESHOLDS)}")
+        try:
+            thresholds[key] = float(value)
+        except ValueError:
+            raise UserError(f"--criterion '{item}': '{value}' is not a number") from None
+    fmts = tuple(f.strip().lower() for f in formats.split(",") if f.strip())
+    bad = [f for f in fmts if f not in ("png", "svg", "pdf")]
+    if not fmts or bad or fmts[0] != "png":
+        raise UserError(f"--formats '{formats}': a comma-separated list starting with png, "
+                        "of png, svg, pdf")
+    t0 = time.perf_counter()
+
+    def progress(done, total, what):
+        click.echo(f"[{done:2d}/{total}] {what}", err=True)
+
+    study = run_study(seeds, progress=progress)
+    click.echo("writing figures and report ...", err=True)
+    claims = write_report(study, out, thresholds=thresholds, formats=fmts,
+                          elapsed=time.perf_counter() - t0,
+                          command="quadctl reproduce " + " ".join(sys.argv[2:]))
+    n_pass = sum(c.passed for c in claims)
+    click.echo(f"\n{n_pass}/{len(claims)} claims reproduced "
+               f"({time.perf_counter() - t0:.1f} s):")
+    for c in claims:
+        click.echo(f"  {c.verdict}  {c.claim.key:3s} {c.claim.paper}")
+        if not c.passed:
+            click.echo(f"        {fmt_measured(c.measured)}")
+    click.echo(f"report: {out / 'index.html'}  (also report.md, claims.json, metrics.csv)")
+    if strict and n_pass < len(claims):
+        sys.exit(1)
+
+
 def main(argv=None):
     """Entry point of the `quadctl` command."""
     try:

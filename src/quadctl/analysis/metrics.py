@@ -15,9 +15,10 @@ from quadctl.sim import kernel as K
 METRIC_KEYS = (
     "final_position_error_m", "final_x_m", "final_y_m", "final_z_m", "min_z_m",
     "rms_error_x_m", "rms_error_y_m", "rms_error_z_m", "max_position_error_m",
-    "max_tilt_deg_after_5s", "u1_rms_minus_g", "tv_u2", "tv_u3",
+    "max_tilt_deg_after_5s", "u1_rms_minus_g", "tv_u2", "tv_u3", "t_below_z0_s",
 )
-SMC_METRIC_KEYS = ("u5_est_error_final", "u6_est_error_final", "g_r_est_error_last5s")
+SMC_METRIC_KEYS = ("u5_est_error_final", "u6_est_error_final", "g_r_est_error_last5s",
+                   "g_r_est_error_first5s_below_z0")
 
 
 def slack_values(x, u1, r1, r2):
@@ -51,6 +52,7 @@ def summary_metrics(km, controller, final_x, final_u, final_int) -> dict:
             "u1_rms_minus_g": math.sqrt(km[K.M_SS_U1G] / rows),
             "tv_u2": km[K.M_TV_U2],
             "tv_u3": km[K.M_TV_U3],
+            "t_below_z0_s": km[K.M_T_ENTER] if km[K.M_T_ENTER] >= 0 else nan,
         }
     if controller.gr_hat_index >= 0:
         names = controller.internals
@@ -63,4 +65,6 @@ def summary_metrics(km, controller, final_x, final_u, final_int) -> dict:
             out["u6_est_error_final"] = abs(float(u6) - final_int[names.index("u6_hat")])
             n = km[K.M_GR_N]
             out["g_r_est_error_last5s"] = km[K.M_GR_ERR] / n if n > 0 else nan
+            n = km[K.M_GR_N_EARLY]
+            out["g_r_est_error_first5s_below_z0"] = km[K.M_GR_ERR_EARLY] / n if n > 0 else nan
     return {k: float(v) for k, v in out.items()}

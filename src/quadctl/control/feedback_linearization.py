@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from quadctl._jit import hot
 
 # Controller parameter vector.
 FL_K = 0            # k on e, e', e'', e^(3): cp[0:4]
@@ -39,7 +39,7 @@ N_FL_STATE = 2
 FL_INTERNALS = ("u1_dot", "u1_ddot", "v1", "v2", "v3", "ex_ddot", "ex_dddot")
 
 
-@njit(cache=True)
+@hot
 def fl_terms(phi, theta, dphi, dtheta, u1, du1, l, D, b):
     """Decoupling matrix D (flat, row-major) and drift b of [x^(4), y^(4), z^(4)], corrected (23)."""
     cph = math.cos(phi)
@@ -62,7 +62,7 @@ def fl_terms(phi, theta, dphi, dtheta, u1, du1, l, D, b):
             - u1 * (dtheta * dtheta + dphi * dphi) * cth * cph)
 
 
-@njit(cache=True)
+@hot
 def fl_terms_literal(phi, theta, dphi, dtheta, u1, du1, D, b):
     """D and b exactly as printed in (23)-(24), errors included (for the erratum demonstration)."""
     cph = math.cos(phi)
@@ -86,7 +86,7 @@ def fl_terms_literal(phi, theta, dphi, dtheta, u1, du1, D, b):
             - u1 * (dtheta * dtheta - dphi * dphi) * cth * cph)
 
 
-@njit(cache=True)
+@hot
 def solve3(D, r, out):
     """out = D^-1 r for a flat row-major 3x3 D, by the adjugate; returns det D."""
     a, bb, c = D[0], D[1], D[2]
@@ -103,7 +103,7 @@ def solve3(D, r, out):
     return det
 
 
-@njit(cache=True)
+@hot
 def model_derivatives(phi, theta, dphi, dtheta, u1, du1, g, literal, acc, jerk):
     """p'' from (14)-(16) and p^(3) from (20)-(22), from the model (not by differentiation)."""
     cph = math.cos(phi)
@@ -121,7 +121,7 @@ def model_derivatives(phi, theta, dphi, dtheta, u1, du1, g, literal, acc, jerk):
         jerk[2] = du1 * cth * cph - u1 * dtheta * sth * cph - u1 * dphi * cth * sph  # (22) fixed
 
 
-@njit(cache=True)
+@hot
 def fl_step(cp, cs, t, y, r, u, internals, work):
     """One control step of the FL law. y: measurement [q (6), qdot (6)]; r: reference vector.
 

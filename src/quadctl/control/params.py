@@ -112,6 +112,9 @@ class SMCParams(Params):
         Omega of (29), (34) on the z row; SPEC default 1.
     angle_limit_deg : float
         Saturation of phi_c, theta_c [deg]; SPEC default 30.
+    u1_min_g : float
+        Lower clip of u1 in units of g; default 0 (rotors cannot push down). A negative value
+        models an idealised reversible actuator (used only to compare input magnitudes).
     u1_max_g : float
         Upper clip of u1 in units of g; SPEC default 2.5.
     filter_omega : float
@@ -131,6 +134,7 @@ class SMCParams(Params):
     gamma: tuple[NonNeg, NonNeg] = (1.0, 1.0)
     omega: NonNeg = 1.0
     angle_limit_deg: Annotated[float, Field(gt=0, lt=90)] = 30.0
+    u1_min_g: float = 0.0
     u1_max_g: Pos = 2.5
     filter_omega: Pos = 30.0
     literal37: bool = False
@@ -160,6 +164,7 @@ class SMCParams(Params):
         cp[sm.SM_LIT37] = 1.0 if self.literal37 else 0.0
         cp[sm.SM_ANGLE_MAX] = math.radians(self.angle_limit_deg)
         cp[sm.SM_U1MAX] = self.u1_max_g * model.g
+        cp[sm.SM_U1MIN] = self.u1_min_g * model.g
         if self.adaptive:
             cp[sm.SM_GAMMA1], cp[sm.SM_GAMMA2] = self.gamma
             cp[sm.SM_OMEGA] = self.omega

@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from quadctl._jit import hot
 from scipy.linalg import expm
 
 SIGMA_LINEAR = 0
@@ -60,7 +60,8 @@ SM_AD = 25          # command filter transition matrix (row-major 2x2): cp[25:29
 SM_BD = 29          # command filter input vector: cp[29:31]
 SM_WF = 31          # command filter natural frequency omega_f [rad/s]
 SM_T = 32           # control period [s]
-N_SM_PARAMS = 33
+SM_U1MIN = 33       # lower clip of u1 [m/s^2]
+N_SM_PARAMS = 34
 # Controller state.
 SM_S_U5 = 0
 SM_S_U6 = 1
@@ -84,7 +85,7 @@ def command_filter(omega_f: float, T: float) -> tuple[np.ndarray, np.ndarray]:
     return E[:2, :2], E[:2, 2]
 
 
-@njit(cache=True)
+@hot
 def switching(s, mode, Phi):
     """sigma(S): S itself (the paper's simulation), sign(S), or the boundary layer sat(S/Phi)."""
     if mode == SIGMA_LINEAR:
@@ -103,7 +104,7 @@ def switching(s, mode, Phi):
     return v
 
 
-@njit(cache=True)
+@hot
 def _sat(v, lim):
     if v > lim:
         return lim
@@ -112,7 +113,7 @@ def _sat(v, lim):
     return v
 
 
-@njit(cache=True)
+@hot
 def smc_step(cp, cs, t, y, r, u, internals, work):
     """One control step of the (adaptive) sliding mode law (28), (31), (33)-(37)."""
     mode = int(cp[SM_SIGMA])
@@ -168,8 +169,8 @@ def smc_step(cp, cs, t, y, r, u, internals, work):
         u1 = rr[2] / (math.cos(y[3]) * math.cos(y[4]))
     else:
         u1 = rr[2]
-    if u1 < 0.0:
-        u1 = 0.0
+    if u1 < cp[SM_U1MIN]:
+        u1 = cp[SM_U1MIN]
     elif u1 > cp[SM_U1MAX]:
         u1 = cp[SM_U1MAX]
     u[0] = u1

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from quadctl._jit import hot
 
 from quadctl.plant.params import PP_A, PP_G, PP_GE, PP_L, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0, PP_ZCG
 
@@ -20,7 +20,7 @@ STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "dx", "dy", "dz", "dphi", "
 INPUT_NAMES = ("u1", "u2", "u3", "u4")
 
 
-@njit(cache=True)
+@hot
 def ground_effect(z, A, z_cg, z0):
     """Ground-effect acceleration g_r(z) of eq. (3) [m/s^2]; zero outside 0 < z <= z0."""
     if z > 0.0 and z <= z0:
@@ -28,7 +28,7 @@ def ground_effect(z, A, z_cg, z0):
     return 0.0
 
 
-@njit(cache=True)
+@hot
 def vector_field(t, x, u, p, xdot):
     """Write dx/dt of eqs. (5)-(10) into `xdot` (allocation-free, for the hot loop).
 

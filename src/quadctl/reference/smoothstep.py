@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Annotated
 
 import numpy as np
-from numba import njit
+from quadctl._jit import hot
 from pydantic import Field, model_validator
 
 from quadctl._params import Params
@@ -32,7 +32,7 @@ N_REF = 18
 _C = (126.0, -420.0, 540.0, -315.0, 70.0)   # coefficients of tau^5 .. tau^9
 
 
-@njit(cache=True)
+@hot
 def smoothstep(tau, k):
     """k-th derivative (k = 0..4) with respect to tau of the 9th-order smoothstep."""
     if tau <= 0.0:
@@ -49,7 +49,7 @@ def smoothstep(tau, k):
     return out
 
 
-@njit(cache=True)
+@hot
 def reference_at(t, waypoints, t_knots, psi_d, r):
     """Write the reference at time t into r (length N_REF).
 

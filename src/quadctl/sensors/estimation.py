@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import numpy as np
-from numba import njit
+from quadctl._jit import hot
 from pydantic import Field
 
 from quadctl._params import Params
@@ -89,7 +89,7 @@ def draw_noise(rng: np.random.Generator, n_samples: int, sensor: SensorParams) -
     return rng.standard_normal((n_samples, 6)) * sensor.sigmas()
 
 
-@njit(cache=True)
+@hot
 def sensor_init(x0, s):
     """Sensor state at t = 0: the previous measurement is the initial configuration, at rest."""
     for i in range(6):
@@ -97,7 +97,7 @@ def sensor_init(x0, s):
         s[6 + i] = 0.0
 
 
-@njit(cache=True)
+@hot
 def measure(x, noise_k, p, s, y, first):
     """Measurement y = [q + E, qdot_hat] (eq. (41)) and the update of the rate estimator state s."""
     mode = int(p[SP_MODE])

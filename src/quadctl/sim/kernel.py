@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from quadctl._jit import hot
+
 from quadctl.control.feedback_linearization import fl_step
 from quadctl.control.params import KIND_FL
 from quadctl.control.sliding_mode import smc_step
@@ -50,11 +52,14 @@ M_FINAL_ERR = 11     # |p - p_d| at the last row [m]
 M_FINAL_Z = 12       # z at the last row [m]
 M_MAX_ERR = 13       # max |p - p_d| [m]
 M_T_END = 14         # time of the last row, or of the divergence [s]
-N_METRICS = 15
+M_GR_ERR_EARLY = 15  # sum |g_r(z) - g_r_hat| over the first `tail` seconds below z0
+M_GR_N_EARLY = 16    # rows in that window
+M_T_ENTER = 17       # first time the vehicle is at or below z0 (-1: never) [s]
+N_METRICS = 18
 WORK_SIZE = 32
 
 
-@njit(cache=True)
+@hot
 def controller_step(kind, cp, cs, t, y, r, u, internals, work):
     """Dispatch to a controller's step; add new controllers here, not in the loop."""
     if kind == KIND_FL:
@@ -63,7 +68,7 @@ def controller_step(kind, cp, cs, t, y, r, u, internals, work):
         smc_step(cp, cs, t, y, r, u, internals, work)
 
 
-@njit(cache=True)
+@hot
 def rk4_step(t, x, u, p, h, k1, k2, k3, k4, xt):
     """One classic RK4 step of the plant from t to t + h with u held; x is updated in place."""
     n = x.shape[0]
@@ -108,6 +113,7 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
     for i in range(N_METRICS):
         metrics[i] = 0.0
     metrics[M_MIN_Z] = np.inf
+    metrics[M_T_ENTER] = -1.0
     g = plant_p[PP_G]
     ge_on = plant_p[PP_GE] != 0.0
     t_total = n_ctrl * Tc
@@ -170,12 +176,19 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
             metrics[M_TV_U3] += abs(u[2] - u3_prev)
         u2_prev = u[1]
         u3_prev = u[2]
-        if gr_index >= 0 and t >= t_total - tail - 1e-9 * Tc:
+        if metrics[M_T_ENTER] < 0.0 and x[2] <= plant_p[PP_Z0]:
+            metrics[M_T_ENTER] = t
+        if gr_index >= 0:
             gr = 0.0
             if ge_on:
                 gr = ground_effect(x[2], plant_p[PP_A], plant_p[PP_ZCG], plant_p[PP_Z0])
-            metrics[M_GR_ERR] += abs(gr - internals[gr_index])
-            metrics[M_GR_N] += 1.0
+            gr_err = abs(gr - internals[gr_index])
+            if t >= t_total - tail - 1e-9 * Tc:
+                metrics[M_GR_ERR] += gr_err
+                metrics[M_GR_N] += 1.0
+            if metrics[M_T_ENTER] >= 0.0 and t < metrics[M_T_ENTER] + tail - 1e-9 * Tc:
+                metrics[M_GR_ERR_EARLY] += gr_err
+                metrics[M_GR_N_EARLY] += 1.0
         if err > metrics[M_MAX_ERR]:
             metrics[M_MAX_ERR] = err
         metrics[M_FINAL_ERR] = err

@@ -1,0 +1,44 @@
+"""The decorator of the compiled hot path, and where its compiled code is cached.
+
+Small kernels called once or more per simulation step are inlined into their caller at numba's
+IR level (`hot`): a call that passes arrays costs ~35 ns in reference counting alone, as much as
+the vector field's arithmetic.
+
+Numba's on-disk cache checks only the time stamp of the file that defines a function, not of the
+functions it inlines or calls from other files, so an edited controller could run stale inside a
+cached loop. quadctl therefore keeps its cache in a directory keyed by a hash of its own sources
+(and numba's version): any change to the package gets a fresh cache. The location is
+``$QUADCTL_CACHE_DIR`` or ``~/.cache/quadctl``; a user-set ``NUMBA_CACHE_DIR`` is respected.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+from numba import njit
+
+
+def _source_digest() -> str:
+    h = hashlib.sha1(numba.__version__.encode())
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """The directory holding quadctl's compiled kernels for this exact source tree."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    base = os.environ.get("QUADCTL_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "quadctl")
+    return Path(base) / f"numba-{_source_digest()}"
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    numba.config.CACHE_DIR = str(cache_dir())
+
+hot = njit(cache=True, inline="always")

@@ -15,6 +15,7 @@ PARAMETER_SOURCES = {
     "plant.z_cg": ("m", "SPEC default: not in the paper; gives g_r(0+) = 1.79 m/s^2 (~0.18 g)"),
     "plant.rho": ("m", "SPEC default: not in the paper; only maps u to rotor forces (4)"),
     "plant.ground_effect": ("-", "scenario: eq. (3) on or off"),
+    "plant.disturbance": ("m/s^2", "not in the paper: constant disturbance, zero by default"),
     "model.mass": ("kg", "controller's nominal model; = plant by default"),
     "model.J1": ("N s^2/rad", "controller's nominal model; = plant by default"),
     "model.J2": ("N s^2/rad", "controller's nominal model; = plant by default"),

@@ -12,7 +12,9 @@ import math
 import numpy as np
 from quadctl._jit import hot
 
-from quadctl.plant.params import PP_A, PP_G, PP_GE, PP_L, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0, PP_ZCG
+from quadctl.plant.params import (
+    PP_A, PP_DX, PP_DY, PP_DZ, PP_G, PP_GE, PP_L, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0, PP_ZCG,
+)
 
 N_STATE = 12
 N_INPUT = 4
@@ -33,7 +35,8 @@ def vector_field(t, x, u, p, xdot):
     """Write dx/dt of eqs. (5)-(10) into `xdot` (allocation-free, for the hot loop).
 
     `p` is the flat vector of `PlantParams.to_array`; the input scales p[PP_S1..PP_S4] model a
-    controller whose nominal mass/inertia differ from the vehicle's (1.0 by default).
+    controller whose nominal mass/inertia differ from the vehicle's (1.0 by default), and
+    p[PP_DX..PP_DZ] are constant disturbance accelerations (zero by default).
     """
     phi = x[3]
     theta = x[4]
@@ -54,9 +57,9 @@ def vector_field(t, x, u, p, xdot):
     xdot[3] = x[9]
     xdot[4] = x[10]
     xdot[5] = x[11]
-    xdot[6] = u1 * (cph * sth * cps + sph * sps)          # (5)
-    xdot[7] = u1 * (cph * sth * sps - sph * cps)          # (6)
-    xdot[8] = u1 * cph * cth - p[PP_G] + gr               # (7)
+    xdot[6] = u1 * (cph * sth * cps + sph * sps) + p[PP_DX]          # (5)
+    xdot[7] = u1 * (cph * sth * sps - sph * cps) + p[PP_DY]          # (6)
+    xdot[8] = u1 * cph * cth - p[PP_G] + gr + p[PP_DZ]               # (7)
     xdot[9] = u[1] * p[PP_S2] * p[PP_L]                   # (8)
     xdot[10] = u[2] * p[PP_S3] * p[PP_L]                  # (9)
     xdot[11] = u[3] * p[PP_S4]                            # (10)

@@ -27,7 +27,10 @@ PP_S1 = 6         # input scales: model value / true value, for u1..u4 (1.0 when
 PP_S2 = 7         # controller's model is exact; see `input_scales`)
 PP_S3 = 8
 PP_S4 = 9
-N_PLANT_PARAMS = 10
+PP_DX = 10        # constant disturbance accelerations [m/s^2] on x, y, z (not in the paper)
+PP_DY = 11
+PP_DZ = 12
+N_PLANT_PARAMS = 13
 
 
 class PlantParams(Params):
@@ -55,6 +58,9 @@ class PlantParams(Params):
         Used only to map u to rotor forces (the mixer).
     ground_effect : bool
         Whether the ground-effect term g_r(z) of eq. (3) enters eq. (7).
+    disturbance : tuple of 3 floats
+        Constant disturbance accelerations added to (5)-(7) [m/s^2]; not in the paper
+        (default zero). A known constant lets tests check the adaptation laws (33)-(34).
     """
 
     mass: Positive = 2.5
@@ -68,6 +74,7 @@ class PlantParams(Params):
     z_cg: Positive = 0.5
     rho: Positive = 0.05
     ground_effect: bool = False
+    disturbance: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def to_array(self, model: "ModelParams | None" = None) -> np.ndarray:
         """Flat vector for the compiled plant; `model` is what the controller believes."""
@@ -79,6 +86,7 @@ class PlantParams(Params):
         p[PP_Z0] = self.z0
         p[PP_GE] = 1.0 if self.ground_effect else 0.0
         p[PP_S1:PP_S4 + 1] = input_scales(self, model or ModelParams.from_plant(self))
+        p[PP_DX:PP_DZ + 1] = self.disturbance
         return p
 
 

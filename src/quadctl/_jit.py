@@ -6,8 +6,8 @@ the vector field's arithmetic.
 
 Numba's on-disk cache checks only the time stamp of the file that defines a function, not of the
 functions it inlines or calls from other files, so an edited controller could run stale inside a
-cached loop. quadctl therefore keeps its cache in a directory keyed by a hash of its own sources
-(and numba's version): any change to the package gets a fresh cache. The location is
+cached loop. quadctl therefore keeps its cache in a directory keyed by a hash of its compiled
+modules' sources (and numba's version): any change to them gets a fresh cache. The location is
 ``$QUADCTL_CACHE_DIR`` or ``~/.cache/quadctl``; a user-set ``NUMBA_CACHE_DIR`` is respected.
 """
 
@@ -22,10 +22,13 @@ from numba import njit
 
 
 def _source_digest() -> str:
+    """Hash of every module of the package that holds compiled code (and numba's version)."""
     h = hashlib.sha1(numba.__version__.encode())
     for path in sorted(Path(__file__).parent.rglob("*.py")):
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
+        text = path.read_bytes()
+        if b"numba" in text or b"quadctl._jit" in text:
+            h.update(str(path.relative_to(Path(__file__).parent)).encode())
+            h.update(text)
     return h.hexdigest()[:16]
 
 

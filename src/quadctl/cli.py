@@ -43,7 +43,31 @@ def _load(scenario: str, sets, seed: int | None = None):
         raise UserError(str(exc)) from None
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Group(click.Group):
+    """The command group; reports click's usage errors (unknown option, bad option value,
+    missing argument) like every other user error: one line on stderr, exit code 2."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, False, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, False, **extra)
+        except click.exceptions.UsageError as exc:
+            click.echo(f"quadctl: error: {exc.format_message()}", err=True)
+            sys.exit(2)
+        except click.ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except click.exceptions.Abort:
+            click.echo("quadctl: aborted", err=True)
+            sys.exit(1)
+        except KeyboardInterrupt:
+            click.echo("quadctl: interrupted", err=True)
+            sys.exit(130)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="quadctl")
 def cli():
     """quadctl: simulate quadrotors and compare nonlinear flight controllers.
@@ -144,13 +168,60 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
         sys.exit(1)
 
 
+@cli.command("sweep")
+@click.argument("scenario")
+@click.option("--runs", type=click.IntRange(min=1), required=True, help="Number of runs.")
+@click.option("--vary", "vary", multiple=True, metavar="KEY=SPEC",
+              help="Draw KEY per run: uniform:LO:HI, normal:MEAN:STD, list:V1,V2,... (in turn) "
+                   "or choice:V1,V2,... (at random), e.g. --vary plant.mass=uniform:2.0:3.0 "
+                   "(repeatable).")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
+              help="Override a scenario key for every run, as for simulate (repeatable).")
+@click.option("--seed", type=click.IntRange(min=0), default=None,
+              help="Base seed: run i uses SEED + i (default: the scenario's sim.seed).")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local",
+              show_default=True, help="local: the parallel batch kernel on this machine; "
+                                      "dask: chunks sent to a Dask cluster.")
+@click.option("--scheduler", metavar="ADDRESS", default=None,
+              help="Dask scheduler, e.g. tcp://10.0.0.1:8786 (default with --executor dask: a "
+                   "LocalCluster on 127.0.0.1).")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Workers of that LocalCluster (default: the cores available).")
+@click.option("--chunk-size", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Runs per chunk (one kernel call, one file; the unit of --resume).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output directory (default sweeps/<scenario>-<runs>/).")
+@click.option("--resume", is_flag=True, help="Finish the interrupted sweep in the output directory.")
+@click.option("--no-figures", is_flag=True, help="Write the tables and summary only.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+def sweep_cmd(scenario, runs, vary, sets, seed, executor, scheduler, workers, chunk_size, out,
+              resume, no_figures, quiet):
+    """Run SCENARIO many times with drawn parameters; write a table, a summary and figures.
+
+    Run i uses seed SEED + i and the i-th draw of every --vary key; its row's `replay` column
+    is the `quadctl simulate` command that reproduces it exactly.
+    """
+    from quadctl.experiments.sweep import plan_sweep, run_sweep
+
+    over = _overrides(sets)
+    try:
+        plan = plan_sweep(scenario, runs, vary=vary, sets=over, seed=seed, chunk_size=chunk_size)
+        res = run_sweep(plan, out, executor=executor, scheduler=scheduler, resume=resume,
+                        progress=False if quiet else None, figures=not no_figures,
+                        n_workers=workers)
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
+    s = res.summary
+    click.echo(f"{plan.name}: {s['runs']} runs (seeds {s['seeds'][0]}..{s['seeds'][1]}): "
+               f"{s['completed']} completed ({100 * s['success_rate']:.1f}%), {s['diverged']} "
+               f"diverged, {s['invalid']} invalid; {res.chunks_run} of {plan.n_chunks} chunks "
+               f"run in {res.seconds:.1f} s")
+    click.echo(f"  wrote {res.directory}/")
+
+
 def main(argv=None):
     """Entry point of the `quadctl` command."""
-    try:
-        cli.main(args=argv, prog_name="quadctl", standalone_mode=True)
-    except KeyboardInterrupt:
-        click.echo("quadctl: interrupted", err=True)
-        sys.exit(130)
+    cli.main(args=argv, prog_name="quadctl")
 
 
 if __name__ == "__main__":

@@ -121,7 +121,8 @@ def format_validation_error(exc: ValidationError, origin: str) -> str:
     if err["type"] == "extra_forbidden":
         msg = f"unknown key; allowed here: {', '.join(_allowed_keys(loc))}"
     elif err["type"] == "union_tag_invalid":
-        msg = "unknown controller kind; allowed: fl, asmc, smc"
+        tag = err.get("ctx", {}).get("tag", "?")
+        msg = f"unknown controller kind {tag!r}; allowed: fl, asmc, smc"
     elif msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
     value = err.get("input")

@@ -7,7 +7,7 @@ the paper's value or the SPEC default; unknown keys are errors.
 
 from __future__ import annotations
 
-from typing import Annotated, Union
+from typing import Annotated, Literal, Union
 
 from pydantic import Field
 
@@ -37,7 +37,7 @@ class Scenario(Params):
 
     name: str = "custom"
     description: str = ""
-    figures: str = "auto"
+    figures: Literal["auto", "fl", "smc"] = "auto"
     plant: PlantParams = PlantParams()
     model: ModelParams = ModelParams()
     mission: Mission = Mission()

@@ -1,0 +1,233 @@
+"""The fixed-step engine (SPEC section 7): RK4 against an independent integrator, its measured
+order, reproducibility under a seed, termination, and the saved result with its metrics."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import quadctl
+from quadctl.plant import PlantParams, f, ground_effect
+from quadctl.sensors import draw_noise
+from quadctl.sim.kernel import rk4_step
+
+G = 9.81
+STATE_HEADER = "t,x,y,z,phi,theta,psi,dx,dy,dz,dphi,dtheta,dpsi"
+METRIC_KEYS = {
+    "final_position_error_m", "final_z_m", "min_z_m", "rms_error_x_m", "rms_error_y_m",
+    "rms_error_z_m", "max_tilt_deg_after_5s", "u1_rms_minus_g", "tv_u2", "tv_u3",
+}
+
+
+def rk4_held(x0, useq, hold, dt, p):
+    """The engine's RK4 with each u of `useq` held for `hold` seconds; states at hold ends."""
+    x = np.array(x0, dtype=float)
+    work = [np.empty(12) for _ in range(5)]
+    n_sub = int(round(hold / dt))
+    out = [x.copy()]
+    for j, u in enumerate(useq):
+        for i in range(n_sub):
+            rk4_step((j * n_sub + i) * dt, x, u, p, dt, *work)
+        out.append(x.copy())
+    return np.array(out)
+
+
+def dop853_held(x0, useq, hold, p):
+    """scipy DOP853 at tight tolerance, restarted at every hold interval (inputs piecewise)."""
+    x = np.array(x0, dtype=float)
+    out = [x.copy()]
+    for j, u in enumerate(useq):
+        sol = solve_ivp(lambda t, y, u=u: f(t, y, u, p), (j * hold, (j + 1) * hold), x,
+                        method="DOP853", rtol=1e-10, atol=1e-12)
+        assert sol.success
+        x = sol.y[:, -1]
+        out.append(x.copy())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("ground", [False, True])
+def test_rk4_matches_dop853_on_piecewise_constant_inputs(ground):
+    """3 s of open-loop flight, a new input every 50 ms (the engine's zero-order hold)."""
+    rng = np.random.default_rng(5)
+    pp = PlantParams(ground_effect=ground)
+    p = pp.to_array()
+    z0 = 1.0 if ground else 20.0         # inside the ground effect for the second case
+    x0 = np.zeros(12)
+    x0[2] = z0
+    x0[3:6] = (0.2, -0.1, 0.4)
+    x0[6:9] = (1.0, -0.5, 0.2)
+    n, hold = 60, 0.05
+    gr0 = ground_effect(z0, pp.A, pp.z_cg, pp.z0) if ground else 0.0
+    amp = 0.4 if ground else 1.5        # stay within 0 < z < z0 near the ground
+    useq = np.column_stack([
+        G - gr0 + rng.uniform(-0.5, 0.5, n),
+        rng.uniform(-amp, amp, n),
+        rng.uniform(-amp, amp, n),
+        rng.uniform(-0.5, 0.5, n),
+    ])
+    a = rk4_held(x0, useq, hold, 1e-3, p)
+    b = dop853_held(x0, useq, hold, p)
+    if ground:
+        assert 0.0 < a[:, 2].min() and a[:, 2].max() < pp.z0   # g_r(z) active and smooth
+    assert np.abs(a[-1] - x0).max() > 0.5                         # it did move
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+
+
+def test_rk4_order_of_accuracy_is_four():
+    """Halving h divides the global error by 2^4 (classic RK4)."""
+    p = PlantParams().to_array()
+    x0 = np.zeros(12)
+    x0[2] = 10.0
+    x0[3:6] = (0.3, -0.2, 0.5)
+    x0[9:12] = (0.8, -1.0, 0.6)
+    u = np.array([11.0, 2.0, -1.5, 1.0])
+    T = 1.0
+    ref = solve_ivp(lambda t, y: f(t, y, u, p), (0, T), x0, method="DOP853",
+                    rtol=1e-13, atol=1e-14).y[:, -1]
+    errs = []
+    for h in (0.04, 0.02, 0.01, 0.005):
+        x = x0.copy()
+        work = [np.empty(12) for _ in range(5)]
+        for i in range(int(round(T / h))):
+            rk4_step(i * h, x, u, p, h, *work)
+        errs.append(np.abs(x - ref).max())
+    errs = np.array(errs)
+    orders = np.log2(errs[:-1] / errs[1:])
+    assert np.all((orders > 3.7) & (orders < 4.3)), orders
+
+
+# --- reproducibility -------------------------------------------------------------------------
+
+
+def _arrays(r):
+    return (r.t, r.x, r.reference, r.measurement, r.u, r.internals, r.kernel_metrics)
+
+
+def test_noise_free_run_is_bit_identical():
+    sc = quadctl.load_scenario("paper-fl")
+    a, b = quadctl.simulate(sc), quadctl.simulate(sc)
+    for xa, xb in zip(_arrays(a), _arrays(b)):
+        np.testing.assert_array_equal(xa, xb)
+
+
+def test_noisy_run_same_seed_identical_other_seed_different():
+    sc = quadctl.load_scenario("paper-asmc-noise", {"sim.duration": 10.0})
+    a = quadctl.simulate(sc, seed=12)
+    b = quadctl.simulate(sc, seed=12)
+    c = quadctl.simulate(sc, seed=13)
+    for xa, xb in zip(_arrays(a), _arrays(b)):
+        np.testing.assert_array_equal(xa, xb)
+    assert a.seed == b.seed == 12 and c.seed == 13
+    assert not np.array_equal(a.measurement, c.measurement)
+    assert not np.array_equal(a.x, c.x)
+    assert not np.array_equal(a.u, c.u)
+
+
+def test_measurement_noise_is_the_seeded_stream():
+    """Measured configuration minus true configuration is exactly the noise drawn from
+    numpy.random.default_rng(seed): one seed, one Generator (SPEC sections 5, 7)."""
+    sc = quadctl.load_scenario("paper-asmc-noise", {"sim.duration": 3.0})
+    r = quadctl.simulate(sc, seed=99)
+    E = draw_noise(np.random.default_rng(99), len(r.t), sc.sensor)
+    np.testing.assert_allclose(r.measurement[:, :6] - r.x[:, :6], E, rtol=0, atol=1e-13)
+    # Sample statistics of the realised noise are those of the SPEC.
+    np.testing.assert_allclose(E.std(axis=0), [0.05] * 3 + [0.01] * 3, rtol=0.05)
+
+
+# --- termination -----------------------------------------------------------------------------
+
+
+def test_divergent_run_terminates_cleanly():
+    sc = quadctl.load_scenario("paper-fl-literal")
+    r = quadctl.simulate(sc)
+    assert r.status == "diverged"
+    assert r.reason and r.reason != "mission time reached"
+    assert r.t_end < sc.duration
+    assert len(r.t) >= 1 and r.t[-1] <= r.t_end
+    for arr in (r.x, r.u, r.reference, r.measurement, r.internals):
+        assert np.all(np.isfinite(arr))
+    # The recorded state is still below the termination limits; the next one is not.
+    assert np.all(np.abs(r.x[:, 3:5]) < math.pi / 2)
+
+
+def test_position_limit_ends_a_run():
+    """A tiny position-error limit ends a good run as diverged at the first violation."""
+    sc = quadctl.load_scenario("paper-fl", {"sim.position_error_limit": 0.5})
+    r = quadctl.simulate(sc)
+    assert r.status == "diverged"
+    assert r.reason == "position error exceeded the limit"
+    err = np.linalg.norm(r.x[:, :3] - r.reference[:, :3], axis=1)
+    assert err.max() <= 0.5
+    assert r.t_end == pytest.approx(r.t[-1] + sc.sim.control_period, abs=1e-12)
+
+
+# --- saved result and metrics ----------------------------------------------------------------
+
+
+def _independent_metrics(t, X, Xd, U, g, tilt_from=5.0):
+    e = X[:, :3] - Xd
+    tilt = np.degrees(np.maximum(np.abs(X[:, 3]), np.abs(X[:, 4])))
+    return {
+        "final_position_error_m": float(np.linalg.norm(e[-1])),
+        "final_z_m": float(X[-1, 2]),
+        "min_z_m": float(X[:, 2].min()),
+        "rms_error_x_m": float(np.sqrt(np.mean(e[:, 0] ** 2))),
+        "rms_error_y_m": float(np.sqrt(np.mean(e[:, 1] ** 2))),
+        "rms_error_z_m": float(np.sqrt(np.mean(e[:, 2] ** 2))),
+        "max_tilt_deg_after_5s": float(tilt[t >= tilt_from - 1e-9].max()),
+        "u1_rms_minus_g": float(np.sqrt(np.mean((U[:, 0] - g) ** 2))),
+        "tv_u2": float(np.abs(np.diff(U[:, 1])).sum()),
+        "tv_u3": float(np.abs(np.diff(U[:, 2])).sum()),
+    }
+
+
+@pytest.mark.parametrize("name", ["paper-fl-ground", "paper-asmc-noise"])
+def test_save_and_metrics_recomputed_from_the_files(name, tmp_path):
+    sc = quadctl.load_scenario(name, {"sim.duration": 8.0})
+    r = quadctl.simulate(sc, seed=4)
+    r.save(tmp_path)
+
+    # timeseries.csv: header and one row per control step.
+    with open(tmp_path / "timeseries.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    assert ",".join(header).startswith(STATE_HEADER)
+    body = np.array(rows[1:], dtype=float)
+    assert body.shape == (len(r.t), len(header))
+    col = {n: body[:, i] for i, n in enumerate(header)}
+
+    # summary.json: the documented keys, consistent with the result.
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert {"scenario", "controller", "seed", "status", "reason", "t_end", "metrics"} <= set(s)
+    assert s["scenario"] == name and s["seed"] == 4 and s["status"] == r.status == "completed"
+    assert s["controller"] == sc.controller.name
+    assert s["t_end"] == pytest.approx(8.0, abs=1e-9)
+    assert METRIC_KEYS <= set(s["metrics"])
+
+    # Kernel online metrics against numpy on the in-memory arrays (exact up to summation order).
+    mine = _independent_metrics(r.t, r.x, r.reference[:, :3], r.u, sc.plant.g)
+    for k, v in mine.items():
+        assert s["metrics"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+
+    # ... and against numpy on the saved CSV (10 significant digits).
+    X = np.column_stack([col[n] for n in header[1:13]])
+    Xd = np.column_stack([col["x_d"], col["y_d"], col["z_d"]])
+    U = np.column_stack([col[n] for n in ("u1", "u2", "u3", "u4")])
+    from_csv = _independent_metrics(col["t"], X, Xd, U, sc.plant.g)
+    for k, v in from_csv.items():
+        assert s["metrics"][k] == pytest.approx(v, rel=1e-6, abs=1e-7), k
+    np.testing.assert_allclose(col["t"], r.t, atol=1e-12)
+
+
+def test_metrics_see_the_ground_effect():
+    """Cross-check of one metric's physics: FL with ground effect hovers ~0.8 m up (SPEC 8)."""
+    r = quadctl.simulate(quadctl.load_scenario("paper-fl-ground"))
+    m = r.metrics
+    assert m["final_z_m"] == pytest.approx(r.x[-1, 2], abs=1e-12)
+    assert 0.5 < m["final_z_m"] < 1.2
+    assert m["min_z_m"] == pytest.approx(r.x[:, 2].min(), abs=1e-12)

@@ -1,0 +1,300 @@
+"""`quadctl reproduce`: the reproduction report of Lee, Kim & Sastry (2009).
+
+The whole study runs once for this module, through the CLI (`reproduce --out DIR --seeds 2
+--formats png --strict`), into a directory that already holds a stray file: the report must
+replace it as a whole. The tests then read the written report only: the claims table must agree
+with the per-run summaries it came from, the figures must exist and be valid images, and the
+HTML must stand alone.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from PIL import Image
+
+import quadctl
+from quadctl.analysis.claims import CLAIMS, DERIVED_SCENARIOS, evaluate_claims
+from quadctl.cli import cli
+from quadctl.experiments.reproduce import study_scenarios
+
+N_SEEDS = 2
+STRAY = "stray-from-an-earlier-report.txt"
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, list(args))
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    base = tmp_path_factory.mktemp("reproduce")
+    out = base / "report"
+    out.mkdir()
+    (out / STRAY).write_text("left over")
+    (out / "runs").mkdir()
+    (out / "runs" / "old-run-9").mkdir()
+    res = invoke("reproduce", "--out", str(out), "--seeds", str(N_SEEDS), "--formats", "png",
+                 "--strict")
+    return {"result": res, "out": out, "base": base}
+
+
+@pytest.fixture(scope="module")
+def claims_json(report):
+    return json.loads((report["out"] / "claims.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def summaries(report):
+    """{scenario: [summary.json per seed, by seed]} read back from runs/."""
+    out = {}
+    for p in sorted((report["out"] / "runs").glob("*/summary.json")):
+        s = json.loads(p.read_text())
+        assert p.parent.name == f"{s['scenario']}-{s['seed']}"
+        out.setdefault(s["scenario"], []).append(s)
+    for rows in out.values():
+        rows.sort(key=lambda s: s["seed"])
+    return out
+
+
+def noisy(name) -> bool:
+    base = DERIVED_SCENARIOS[name][0] if name in DERIVED_SCENARIOS else name
+    return quadctl.load_scenario(base).sensor.noisy
+
+
+# ---------------------------------------------------------------------------------------------
+# The run and the files it writes
+
+
+def test_reproduce_exits_0_with_strict_and_default_criteria(report, claims_json):
+    """--strict exits 0 only when every claim passes with the default criteria."""
+    failed = [c["claim"] for c in claims_json if c["verdict"] != "PASS"]
+    res = report["result"]
+    assert not failed, f"claims failing with the default criteria: {failed}"
+    assert res.exit_code == 0, res.output
+    assert f"{len(CLAIMS)}/{len(CLAIMS)} claims reproduced" in res.stdout
+
+
+def test_report_files(report):
+    out = report["out"]
+    for name in ("index.html", "report.md", "claims.json", "metrics.csv"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert (out / "figures").is_dir()
+    assert any((out / "figures").glob("*.png"))
+    assert not list((out / "figures").glob("*.svg"))        # --formats png only
+
+
+def test_a_summary_for_every_run(report, summaries):
+    """runs/<scenario>-<seed>/summary.json for every scenario of the study: seeds 0..N-1 where
+    there is sensor noise, seed 0 only for deterministic scenarios."""
+    assert set(summaries) == set(study_scenarios())
+    for name in study_scenarios():
+        want = list(range(N_SEEDS)) if noisy(name) else [0]
+        assert [s["seed"] for s in summaries[name]] == want, name
+        for s in summaries[name]:
+            assert (report["out"] / "runs" / f"{name}-{s['seed']}" / "summary.json").is_file()
+            assert s["status"] in ("completed", "diverged")
+
+
+def test_report_replaced_atomically(report):
+    """The old directory's content is gone, and no temporary .report-* directory is left."""
+    out, base = report["out"], report["base"]
+    assert not (out / STRAY).exists()
+    assert not (out / "runs" / "old-run-9").exists()
+    assert [p.name for p in base.iterdir()] == ["report"]
+    assert not list(base.glob(".report-*"))
+
+
+# ---------------------------------------------------------------------------------------------
+# The claims table agrees with the runs it came from
+
+
+def same(a, b) -> bool:
+    """Equality of JSON-like values, NaN equal to NaN."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+def test_claims_json_is_reproduced_from_the_run_summaries(claims_json, summaries):
+    """Re-evaluating every claim on runs/*/summary.json gives the same numbers and verdicts."""
+    again = evaluate_claims(summaries)
+    assert [c["claim"] for c in claims_json] == [c.claim.key for c in again]
+    for written, c in zip(claims_json, again):
+        assert written["verdict"] == c.verdict, written["claim"]
+        assert written["scenarios"] == list(c.claim.scenarios)
+        assert same(written["measured"], json.loads(json.dumps(c.measured))), written["claim"]
+
+
+def claim(claims_json, key):
+    return next(c for c in claims_json if c["claim"] == key)
+
+
+def run(summaries, name, seed=0):
+    return next(s for s in summaries[name] if s["seed"] == seed)
+
+
+def test_claim_numbers_by_hand(claims_json, summaries):
+    """A few numbers of the table checked directly against single summary.json files."""
+    c1 = claim(claims_json, "1")["measured"]
+    fl = run(summaries, "paper-fl")["metrics"]
+    assert c1["final_position_error_m"] == {"value": fl["final_position_error_m"]}
+    assert c1["max_tilt_deg_after_5s"] == {"value": fl["max_tilt_deg_after_5s"]}
+
+    c5 = claim(claims_json, "5")["measured"]
+    fx = [abs(run(summaries, "paper-asmc-noise", s)["metrics"]["final_x_m"])
+          for s in range(N_SEEDS)]
+    assert c5["abs_final_x_m"]["n"] == N_SEEDS
+    assert c5["abs_final_x_m"]["mean"] == pytest.approx(sum(fx) / N_SEEDS, rel=1e-12)
+    assert c5["abs_final_x_m"]["max"] == max(fx)
+    assert c5["completed"] == f"{N_SEEDS}/{N_SEEDS}"
+
+    c8 = claim(claims_json, "8")["measured"]
+    ratios = [run(summaries, "paper-smc-noise-highgain", s)["metrics"]["u1_rms_minus_g"]
+              / run(summaries, "paper-asmc-noise-ideal-thrust", s)["metrics"]["u1_rms_minus_g"]
+              for s in range(N_SEEDS)]
+    assert c8["ratio"]["min"] == pytest.approx(min(ratios), rel=1e-12)
+
+    c3 = claim(claims_json, "3")["measured"]
+    raw = summaries["paper-fl-noise-raw"]
+    n_div = sum(s["status"] == "diverged" for s in raw)
+    assert c3["fl_noise_raw_diverged"] == f"{n_div}/{len(raw)}"
+
+    c9 = claim(claims_json, "9")["measured"]
+    assert c9["fl_tv_u2"] == {"value": fl["tv_u2"]}
+    assert c9["asmc_tv_u2"] == {"value": run(summaries, "paper-asmc")["metrics"]["tv_u2"]}
+
+
+def test_metrics_csv_is_the_mean_over_seeds(report, summaries):
+    with open(report["out"] / "metrics.csv", newline="") as f:
+        rows = {r["scenario"]: r for r in csv.DictReader(f)}
+    assert set(rows) == set(summaries)
+    for name in ("paper-asmc-noise", "paper-fl"):
+        vals = [s["metrics"]["rms_error_x_m"] for s in summaries[name]]
+        assert float(rows[name]["rms_error_x_m"]) == pytest.approx(sum(vals) / len(vals),
+                                                                    rel=1e-12)
+        assert int(rows[name]["seeds"]) == len(vals)
+
+
+def test_html_and_markdown_show_every_claim_verdict(report, claims_json):
+    html = (report["out"] / "index.html").read_text()
+    md = (report["out"] / "report.md").read_text()
+    n_pass = sum(c["verdict"] == "PASS" for c in claims_json)
+    for doc in (html, md):
+        assert f"{n_pass} of {len(claims_json)} claims reproduced" in doc
+    md_rows = [line for line in md.splitlines() if line.startswith("| ")]
+    for c in claims_json:
+        assert any(line.startswith(f"| {c['claim']} |") and line.rstrip().endswith(
+            f"| {c['verdict']} |") for line in md_rows), c["claim"]
+    assert html.count('<td class="PASS">PASS</td>') + html.count(
+        '<td class="FAIL">FAIL</td>') == len(claims_json)
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures and self-containedness
+
+
+class _Links(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.img, self.links = [], []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.img.append(a.get("src"))
+        for key in ("src", "href"):
+            if a.get(key) is not None:
+                self.links.append((tag, a[key]))
+
+
+def html_links(report):
+    p = _Links()
+    p.feed((report["out"] / "index.html").read_text())
+    return p
+
+
+def md_images(report):
+    return re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", (report["out"] / "report.md").read_text())
+
+
+def check_png(path: Path):
+    assert path.is_file(), path
+    with Image.open(path) as im:
+        im.verify()
+    with Image.open(path) as im:
+        assert im.format == "PNG"
+        w, h = im.size
+        assert w > 100 and h > 100, (path, im.size)
+
+
+def test_every_figure_named_in_the_report_is_a_valid_png(report):
+    out = report["out"]
+    imgs = html_links(report).img
+    md = md_images(report)
+    assert len(imgs) >= 10 and imgs == md          # both documents show the same figures
+    assert len(set(imgs)) == len(imgs)
+    for src in imgs:
+        assert src.startswith("figures/") and src.endswith(".png"), src
+        check_png(out / src)
+
+
+def test_html_is_self_contained(report):
+    """No resource from the network: every src/href is a relative path to a file beside it."""
+    out = report["out"]
+    html = (out / "index.html").read_text()
+    links = html_links(report).links
+    assert links
+    for tag, ref in links:
+        assert not re.match(r"^([a-z][a-z0-9+.-]*:|//)", ref, re.I), (tag, ref)
+        assert (out / ref).is_file(), (tag, ref)
+    assert not re.search(r"<script[^>]*\bsrc=", html, re.I)
+    assert not re.search(r"<link[^>]*rel=[\"']?stylesheet", html, re.I)
+    assert not re.search(r"url\(\s*['\"]?(https?:)?//", html, re.I)
+    assert not re.search(r"@import", html, re.I)
+    for link in md_images(report):
+        assert not re.match(r"^https?://", link)
+
+
+# ---------------------------------------------------------------------------------------------
+# --strict with an impossible criterion, and bad options
+
+
+def test_strict_exits_nonzero_when_a_criterion_is_impossible(tmp_path):
+    """final_error_m = -1: no final error can be below it, so claims 1, 2, 4 and 5 fail."""
+    out = tmp_path / "strict"
+    res = invoke("reproduce", "--out", str(out), "--seeds", str(N_SEEDS), "--formats", "png",
+                 "--strict", "--criterion", "final_error_m=-1")
+    assert res.exit_code == 1, res.output
+    verdicts = {c["claim"]: c["verdict"] for c in json.loads((out / "claims.json").read_text())}
+    for key in ("1", "2", "4", "5"):
+        assert verdicts[key] == "FAIL", key
+    assert (out / "index.html").is_file()        # the report is written all the same
+    assert not list(tmp_path.glob(".strict-*"))
+
+
+@pytest.mark.parametrize("bad", [
+    ("--criterion", "nonsense=1"),
+    ("--criterion", "final_error_m=abc"),
+    ("--seeds", "0"),
+    ("--formats", "gif"),
+])
+def test_bad_option_is_one_line_exit_2_and_writes_nothing(tmp_path, bad):
+    out = tmp_path / "never"
+    res = invoke("reproduce", "--out", str(out), *bad)
+    assert res.exit_code == 2, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, f"stderr of {bad} is {len(lines)} lines: {res.stderr!r}"
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []

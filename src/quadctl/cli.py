@@ -219,6 +219,28 @@ def sweep_cmd(scenario, runs, vary, sets, seed, executor, scheduler, workers, ch
     click.echo(f"  wrote {res.directory}/")
 
 
+@cli.command("animate")
+@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Output GIF (default RUN_DIR/flight.gif).")
+@click.option("--fps", type=int, default=16, show_default=True, help="Frames per second.")
+@click.option("--stride", type=int, default=None,
+              help="Show every N-th row (default: about 160 frames).")
+def animate_cmd(run_dir, out, fps, stride):
+    """Animate the run in RUN_DIR (written by `quadctl simulate`) as a 3-D GIF."""
+    from quadctl.plotting.animate import RunDataError, animate
+
+    if fps < 1:
+        raise UserError(f"--fps {fps}: must be at least 1")
+    if stride is not None and stride < 1:
+        raise UserError(f"--stride {stride}: must be at least 1")
+    try:
+        path = animate(run_dir, out or Path(run_dir) / "flight.gif", fps=fps, stride=stride)
+    except RunDataError as exc:
+        raise UserError(str(exc)) from None
+    click.echo(f"wrote {path}")
+
+
 def main(argv=None):
     """Entry point of the `quadctl` command."""
     cli.main(args=argv, prog_name="quadctl")

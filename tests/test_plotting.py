@@ -1,0 +1,294 @@
+"""Plots and animation only read a Result: the lines drawn are the result's arrays, the files
+written are valid images, the body frame is rotated by the paper's R, and the `animate`
+command reports a bad run directory in one line with exit code 2."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from PIL import Image
+
+import quadctl
+from quadctl.cli import cli
+from quadctl.plotting import figures as F
+from quadctl.plotting.animate import RunDataError, animate, body_points, frame_indices, rotation
+
+SHORT = {"sim.duration": 3.0}
+
+
+@pytest.fixture(scope="module")
+def asmc():
+    return quadctl.simulate(quadctl.load_scenario("paper-asmc", overrides=SHORT))
+
+
+@pytest.fixture(scope="module")
+def asmc_noise():
+    return quadctl.simulate(quadctl.load_scenario("paper-asmc-noise", overrides=SHORT))
+
+
+@pytest.fixture(scope="module")
+def fl():
+    return quadctl.simulate(quadctl.load_scenario("paper-fl", overrides=SHORT))
+
+
+@pytest.fixture(scope="module")
+def fl_diverged():
+    r = quadctl.simulate(quadctl.load_scenario("paper-fl-literal", overrides=SHORT))
+    assert r.status == "diverged"
+    return r
+
+
+def runner() -> CliRunner:
+    try:
+        return CliRunner(mix_stderr=False)     # click < 8.2
+    except TypeError:
+        return CliRunner()                     # click >= 8.2 keeps stderr apart
+
+
+def _valid_png(path):
+    assert path.is_file() and path.stat().st_size > 0
+    with Image.open(path) as im:
+        im.verify()
+    with Image.open(path) as im:
+        assert im.format == "PNG"
+        assert im.mode in ("RGB", "RGBA")
+        assert im.size[0] > 300 and im.size[1] > 200
+
+
+# ---------------------------------------------------------------- run figures
+
+def test_run_figures_sliding_mode_writes_five_valid_pngs(asmc, tmp_path):
+    paths = F.run_figures(asmc, tmp_path)
+    assert [p.name for p in paths] == ["path3d.png", "states.png", "inputs.png", "slack.png",
+                                       "ground_effect.png"]
+    for p in paths:
+        _valid_png(p)
+    assert not list(tmp_path.glob("*.part")) and not list(tmp_path.glob(".*"))
+
+
+def test_run_figures_fl_writes_three(fl, tmp_path):
+    paths = F.run_figures(fl, tmp_path)
+    assert [p.name for p in paths] == ["path3d.png", "states.png", "inputs.png"]
+    for p in paths:
+        _valid_png(p)
+
+
+def test_result_save_with_figures_calls_run_figures(asmc, tmp_path):
+    asmc.save(tmp_path, figures=True)
+    assert (tmp_path / "slack.png").is_file() and (tmp_path / "timeseries.csv").is_file()
+
+
+# ---------------------------------------------------------------- the lines are the data
+
+def test_states_sliding_mode_draws_the_result(asmc):
+    fig = F.states(asmc)
+    axes = fig.axes
+    assert len(axes) == 6
+    for i in range(3):      # (a)-(c): vehicle solid, then the reference dotted
+        vehicle, desired = axes[i].lines[0], axes[i].lines[1]
+        np.testing.assert_array_equal(vehicle.get_xdata(), asmc.t)
+        np.testing.assert_array_equal(vehicle.get_ydata(), asmc.x[:, i])
+        np.testing.assert_array_equal(desired.get_ydata(), asmc.reference[:, i])
+        assert vehicle.get_linestyle() == "-" and desired.get_linestyle() == ":"
+    # (d), (e): degrees, desired roll/pitch are the command-filter outputs phi_d, theta_d.
+    np.testing.assert_allclose(axes[3].lines[0].get_ydata(), np.degrees(asmc.x[:, 3]))
+    np.testing.assert_allclose(axes[3].lines[1].get_ydata(), np.degrees(asmc.internal("phi_d")))
+    np.testing.assert_allclose(axes[4].lines[1].get_ydata(),
+                               np.degrees(asmc.internal("theta_d")))
+    # (f): desired yaw is reference column 15.
+    np.testing.assert_allclose(axes[5].lines[1].get_ydata(), np.degrees(asmc.reference[:, 15]))
+
+
+def test_states_fl_has_no_desired_roll_pitch(fl):
+    axes = F.states(fl).axes
+    assert len(axes[3].lines) == 1 and len(axes[4].lines) == 1     # internal dynamics
+    assert len(axes[5].lines) == 2
+    np.testing.assert_allclose(axes[4].lines[0].get_ydata(), np.degrees(fl.x[:, 4]))
+
+
+def test_inputs_draw_u(fl):
+    axes = F.inputs(fl).axes
+    for i in range(4):
+        np.testing.assert_array_equal(axes[i].lines[0].get_ydata(), fl.u[:, i])
+
+
+def test_slack_and_ground_effect_true_dotted_estimate_solid(asmc):
+    ax = F.slack(asmc).axes[0]
+    true, est = ax.lines[0], ax.lines[1]
+    assert true.get_linestyle() == ":" and est.get_linestyle() == "-"
+    np.testing.assert_array_equal(true.get_ydata(), asmc.derived["u5"])
+    np.testing.assert_array_equal(est.get_ydata(), asmc.internal("u5_hat"))
+    ax = F.ground_effect(asmc).axes[0]
+    np.testing.assert_array_equal(ax.lines[0].get_ydata(), asmc.derived["g_r"])
+    np.testing.assert_array_equal(ax.lines[1].get_ydata(), asmc.internal("g_r_hat"))
+
+
+def test_chattering_input_gets_its_moving_mean(asmc_noise):
+    ax = F.inputs(asmc_noise).axes[0]
+    raw, mean = ax.lines[0], ax.lines[1]
+    np.testing.assert_array_equal(raw.get_ydata(), asmc_noise.u[:, 0])
+    np.testing.assert_allclose(mean.get_ydata(), F.moving_mean(asmc_noise.t, asmc_noise.u[:, 0]))
+    assert abs(np.mean(mean.get_ydata()) - np.mean(asmc_noise.u[:, 0])) < 0.5
+
+
+def test_moving_mean_is_exact_on_polynomials_of_degree_one():
+    t = np.arange(0.0, 2.0, 0.001)
+    np.testing.assert_allclose(F.moving_mean(t, np.full_like(t, 3.0)), 3.0)
+    y = 2.0 * t - 1.0
+    inner = slice(200, -200)       # away from the shrinking ends the centred mean is exact
+    np.testing.assert_allclose(F.moving_mean(t, y)[inner], y[inner], atol=1e-12)
+
+
+def test_slack_refuses_fl(fl):
+    with pytest.raises(ValueError, match="sliding-mode"):
+        F.slack(fl)
+    with pytest.raises(ValueError, match="sliding-mode"):
+        F.ground_effect(fl)
+
+
+def test_divergence_is_marked(fl_diverged):
+    fig = F.states(fl_diverged)
+    ax = fig.axes[0]
+    vlines = [ln for ln in ax.lines if list(ln.get_xdata()) == [fl_diverged.t_end] * 2]
+    assert vlines, "no vertical line at the divergence time"
+    assert "diverged" in fig.get_suptitle()
+    assert any("diverged" in t.get_text() for t in ax.texts)
+
+
+# ---------------------------------------------------------------- paper figures
+
+def test_paper_figure_names():
+    assert F.paper_figure_name(4) == "fig04_fl_states"
+    names = [F.paper_figure_name(n) for n in range(3, 14)]
+    assert len(set(names)) == 11 and all(n.startswith(f"fig{k:02d}_")
+                                         for n, k in zip(names, range(3, 14)))
+    for bad in (2, 14, "x"):
+        with pytest.raises(ValueError):
+            F.paper_figure_name(bad)
+
+
+def test_paper_figure_writes_named_file(fl, asmc, asmc_noise, tmp_path):
+    (p,) = F.paper_figure(4, fl, tmp_path)
+    assert p == tmp_path / "fig04_fl_states.png"
+    _valid_png(p)
+    (p,) = F.paper_figure(13, asmc, tmp_path, second=asmc_noise)
+    assert p.name == "fig13_ground_effect.png"
+    ax = F.paper_figure_build(13, asmc, second=asmc_noise).axes[0]
+    assert len(ax.lines) == 4            # true and estimate for each run
+    paths = F.paper_figure(5, fl, tmp_path / "five.svg")
+    assert paths == [tmp_path / "five.svg"] and paths[0].read_text().lstrip().startswith("<?xml")
+    with pytest.raises(ValueError):
+        F.paper_figure(4, fl, tmp_path, second=asmc)
+
+
+def test_save_figure_png_and_svg(fl, tmp_path):
+    paths = F.save_figure(F.inputs(fl), tmp_path / "sub" / "inputs.png")
+    assert [p.name for p in paths] == ["inputs.png", "inputs.svg"]
+    _valid_png(paths[0])
+    assert "<svg" in paths[1].read_text()[:2000]
+    assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == ["inputs.png", "inputs.svg"]
+
+
+# ---------------------------------------------------------------- comparisons
+
+def test_compare_runs_handles_a_diverged_run(fl, fl_diverged, tmp_path):
+    fig = F.compare_runs({"corrected": fl, "as printed": fl_diverged}, signals=("z", "u1"),
+                         path=tmp_path / "cmp", title="FL literal vs corrected")
+    _valid_png(tmp_path / "cmp.png")
+    ax = fig.axes[0]
+    np.testing.assert_array_equal(ax.lines[0].get_ydata(), fl.x[:, 2])
+    short = ax.lines[1]
+    assert len(short.get_xdata()) == len(fl_diverged.t) < len(fl.t)
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any("as printed (diverged at" in lab for lab in labels) and "desired" in labels
+    assert ax.get_xlim()[1] == pytest.approx(fl.t[-1])
+
+
+def test_compare_runs_signal_names(fl, asmc):
+    t, y = F.signal(asmc, "position_error")
+    np.testing.assert_allclose(y, np.linalg.norm(asmc.x[:, :3] - asmc.reference[:, :3], axis=1))
+    t, y = F.signal(fl, "rms:u1")
+    assert np.all(y >= 0)
+    with pytest.raises(KeyError):
+        F.signal(fl, "g_r_hat")
+    fig = F.compare_runs({"fl": fl, "asmc": asmc}, signals=("g_r_hat",))
+    assert len(fig.axes[0].lines) == 1       # FL has no estimate: left out of that panel
+    with pytest.raises(ValueError):
+        F.compare_runs({"fl": fl}, signals=("no_such_signal",))
+
+
+# ---------------------------------------------------------------- animation
+
+def test_rotation_gives_the_thrust_direction_of_eqs_5_to_7():
+    rng = np.random.default_rng(7)
+    for phi, theta, psi in rng.uniform(-1.2, 1.2, size=(20, 3)):
+        R = rotation(phi, theta, psi)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        cf, sf, ct, st, cp, sp = (math.cos(phi), math.sin(phi), math.cos(theta),
+                                  math.sin(theta), math.cos(psi), math.sin(psi))
+        np.testing.assert_allclose(R[:, 2], [cf * st * cp + sf * sp, cf * st * sp - sf * cp,
+                                             cf * ct], atol=1e-12)
+    b = body_points((1.0, 2.0, 3.0), 0.3, -0.2, 0.5, 1.5)
+    np.testing.assert_allclose(np.linalg.norm(b[:4] - [1.0, 2.0, 3.0], axis=1), 1.5)
+    np.testing.assert_allclose(body_points((0, 0, 0), 0, 0, 0, 1.0)[:4],
+                               [[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], atol=1e-15)
+
+
+def test_frame_indices_subsample_and_end_on_the_last_row():
+    idx = frame_indices(45001, frames=200)
+    assert 150 <= len(idx) <= 300 and idx[0] == 0 and idx[-1] == 45000
+    assert list(frame_indices(10, stride=4)) == [0, 4, 8, 9]
+
+
+def test_animate_from_run_directory_and_result(asmc, tmp_path):
+    asmc.save(tmp_path / "run")
+    out = animate(tmp_path / "run", tmp_path / "flight.gif", frames=15, dpi=50)
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.n_frames > 10
+    out = animate(asmc, tmp_path / "from_result.gif", stride=250, dpi=50)
+    with Image.open(out) as im:
+        assert im.n_frames == len(frame_indices(len(asmc.t), stride=250)) > 10
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.gif", "from_result.gif", "run"]
+
+
+def test_animate_rejects_a_directory_without_timeseries(tmp_path):
+    with pytest.raises(RunDataError, match="timeseries.csv"):
+        animate(tmp_path, tmp_path / "x.gif")
+    (tmp_path / "timeseries.csv").write_text("t,x,y\n0,1,2\n")
+    with pytest.raises(RunDataError, match="missing column"):
+        animate(tmp_path, tmp_path / "x.gif")
+
+
+@pytest.mark.parametrize("make", ["missing", "empty"])
+def test_animate_cli_error_is_one_line_exit_2(tmp_path, make):
+    d = tmp_path / "run"
+    if make == "empty":
+        d.mkdir()
+    res = runner().invoke(cli, ["animate", str(d), "--out", str(tmp_path / "a.gif")])
+    assert res.exit_code == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("quadctl: error: ") and str(d) in lines[0]
+    assert "Traceback" not in res.output and not (tmp_path / "a.gif").exists()
+
+
+def test_animate_cli_writes_gif(asmc, tmp_path):
+    asmc.save(tmp_path / "run")
+    res = runner().invoke(cli, ["animate", str(tmp_path / "run"), "--fps", "10",
+                                "--stride", "200"])
+    assert res.exit_code == 0, res.output
+    with Image.open(tmp_path / "run" / "flight.gif") as im:
+        assert im.n_frames > 10
+
+
+def test_plots_leave_global_matplotlib_settings_alone(asmc, tmp_path):
+    import matplotlib
+
+    before = dict(matplotlib.rcParams)
+    F.run_figures(asmc, tmp_path)
+    F.compare_runs({"a": asmc}, signals=("z", "u1"))
+    after = dict(matplotlib.rcParams)
+    assert {k for k in before if before[k] != after[k]} == set()

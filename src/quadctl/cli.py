@@ -188,7 +188,8 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Workers of that LocalCluster (default: the cores available).")
 @click.option("--chunk-size", type=click.IntRange(min=1), default=100, show_default=True,
-              help="Runs per chunk (one kernel call, one file; the unit of --resume).")
+              help="Runs per chunk (one kernel call, one file; the unit of --resume). With "
+                   "dask, give every worker several chunks.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output directory (default sweeps/<scenario>-<runs>/).")
 @click.option("--resume", is_flag=True, help="Finish the interrupted sweep in the output directory.")

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from quadctl._jit import hot
+from quadctl._jit import ERROR_MODEL, hot
 
 from quadctl.control.feedback_linearization import fl_step
 from quadctl.control.params import KIND_FL
@@ -86,7 +86,7 @@ def rk4_step(t, x, u, p, h, k1, k2, k3, k4, xt):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model=ERROR_MODEL)
 def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind, ctrl_p, ctrl_s,
                 n_int, gr_index, dt, n_sub, n_ctrl, pos_limit, tilt_from, tail, record,
                 out_x, out_ref, out_meas, out_u, out_int, metrics, final_x, final_u, final_int):

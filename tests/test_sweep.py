@@ -1,0 +1,301 @@
+"""Sweeps (quadctl.experiments.sweep): the --vary grammar, reproducible draws, rows that equal
+the replayed single run bit for bit, no lost work (a killed sweep resumed equals an uninterrupted
+one), divergence and invalid draws as rows, and the command line."""
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+pytest.importorskip("pyarrow")
+import pandas as pd
+
+from quadctl.cli import cli
+from quadctl.experiments.loader import ScenarioError, parse_value
+from quadctl.experiments.sweep import SweepError, chunk_path, plan_sweep, run_sweep
+from quadctl.experiments.vary import parse_vary, toml_literal
+
+SHORT = {"sim.duration": 1.5}
+VARY = ("plant.mass=uniform:2.2:2.8", "controller.C.2=list:5,8")
+
+
+def runner() -> CliRunner:
+    try:
+        return CliRunner(mix_stderr=False)     # click < 8.2
+    except TypeError:
+        return CliRunner()
+
+
+def small_plan(runs=12, chunk_size=4, **kw):
+    kw.setdefault("vary", VARY)
+    kw.setdefault("sets", SHORT)
+    return plan_sweep("paper-asmc-noise", runs, seed=kw.pop("seed", 100), chunk_size=chunk_size,
+                      **kw)
+
+
+# ------------------------------------------------------------------------------------------
+# --vary grammar and draws
+
+
+def test_vary_grammar():
+    v = parse_vary("plant.mass=uniform:2.0:3.0")
+    assert (v.key, v.dist, v.args) == ("plant.mass", "uniform", (2.0, 3.0))
+    assert parse_vary("plant.mass = normal:2.5:0.1").args == (2.5, 0.1)
+    assert parse_vary("sensor.rates=list:\"raw\",\"filtered\"").args == ("raw", "filtered")
+    assert parse_vary("mission.start=choice:[1,2,3],[4, 5, 6]").args == ([1, 2, 3], [4, 5, 6])
+    assert parse_vary("plant.ground_effect=list:true,false").column_kind() == "bool"
+    assert parse_vary("controller.C.2=list:5,50").column_kind() == "int"
+    assert parse_vary("controller.C.2=list:5,50.5").column_kind() == "float"
+    assert parse_vary("sensor.rates=list:raw,filtered").column_kind() == "str"
+    assert parse_vary("mission.start=list:[1,2,3],[4,5,6]").column_kind() == "text"
+
+
+@pytest.mark.parametrize("item, words", [
+    ("plant.mass", "KEY=SPEC"),
+    ("=uniform:1:2", "empty key"),
+    ("plant.mass=gauss:1:2", "unknown distribution"),
+    ("plant.mass=uniform:1", "LO:HI"),
+    ("plant.mass=uniform:1:2:3", "LO:HI"),
+    ("plant.mass=uniform:3:2", "LO > HI"),
+    ("plant.mass=normal:1:-2", "STD < 0"),
+    ("plant.mass=uniform:x:2", "not a finite number"),
+    ("plant.mass=uniform:1:inf", "not a finite number"),
+    ("plant.mass=list:", "no arguments"),
+    ("plant.mass=list:1,,2", "empty value"),
+])
+def test_vary_errors_are_one_line(item, words):
+    with pytest.raises(ScenarioError, match=words) as e:
+        parse_vary(item)
+    assert "\n" not in str(e.value)
+
+
+def test_draws_are_reproducible_bounded_and_independent_of_chunking():
+    a = small_plan(runs=50, chunk_size=7)
+    b = small_plan(runs=50, chunk_size=50)
+    assert a.draws == b.draws
+    m = np.array(a.draws["plant.mass"])
+    assert ((m >= 2.2) & (m < 2.8)).all() and m.std() > 0.1
+    assert a.draws["controller.C.2"] == [5, 8] * 25
+    # Another base seed draws other values; run i's seed is base + i.
+    c = small_plan(runs=50, seed=101)
+    assert c.draws["plant.mass"] != a.draws["plant.mass"]
+    assert [a.seed_of(i) for i in range(3)] == [100, 101, 102]
+    # The draws of a key do not depend on which other keys are varied.
+    d = plan_sweep("paper-asmc-noise", 50, vary=VARY[:1], seed=100)
+    assert d.draws["plant.mass"] == a.draws["plant.mass"]
+    # choice draws only listed values, and all of them.
+    e = plan_sweep("paper-asmc", 40, vary=["sensor.rates=choice:\"raw\",\"filtered\""])
+    assert set(e.draws["sensor.rates"]) == {"raw", "filtered"}
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.one_of(st.floats(allow_nan=False), st.integers(-10**12, 10**12), st.booleans(),
+                 st.text(alphabet="abc_-xyz ", max_size=8),
+                 st.lists(st.floats(allow_nan=False, allow_infinity=False), max_size=3)))
+def test_toml_literal_round_trips_through_parse_value(value):
+    """The replay command writes drawn values that --set reads back exactly."""
+    back = parse_value(toml_literal(value))
+    assert back == value and type(back) is type(value)
+
+
+# ------------------------------------------------------------------------------------------
+# A sweep's rows
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """One uninterrupted sweep, shared by the tests below."""
+    out = tmp_path_factory.mktemp("sweep") / "full"
+    return run_sweep(small_plan(), out, progress=False, figures=True)
+
+
+def test_outputs(swept):
+    d = swept.directory
+    for name in ("sweep.json", "runs.parquet", "runs.csv", "summary.json",
+                 "figures/histograms.png", "figures/scatter-plant.mass.png",
+                 "figures/scatter-controller.C.2.png"):
+        assert (d / name).is_file(), name
+    assert sorted(p.name for p in (d / "chunks").iterdir()) == [
+        f"chunk-{c:05d}.parquet" for c in range(3)]
+    t = swept.table
+    assert list(t["run"]) == list(range(12))
+    assert list(t["seed"]) == list(range(100, 112))
+    assert list(t.columns[:7]) == ["run", "seed", "plant.mass", "controller.C.2", "status",
+                                   "reason", "t_end"]
+    assert (t["status"] == "completed").all()
+    # The CSV holds the same numbers (shortest round-trip float formatting).
+    csv = pd.read_csv(d / "runs.csv")
+    pd.testing.assert_frame_equal(csv, t, check_dtype=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(d / "runs.parquet"), t)
+
+
+def test_summary_percentiles(swept):
+    s = json.loads((swept.directory / "summary.json").read_text())
+    t = swept.table
+    assert s["runs"] == 12 and s["completed"] == 12 and s["success_rate"] == 1.0
+    v = t["rms_error_z_m"].to_numpy()
+    st_ = s["metrics"]["rms_error_z_m"]
+    assert st_["p50"] == pytest.approx(np.median(v), rel=1e-12)
+    assert st_["p5"] == pytest.approx(np.percentile(v, 5), rel=1e-12)
+    assert st_["mean"] == pytest.approx(v.mean(), rel=1e-12)
+    assert s["varied"] == {"plant.mass": "uniform:2.2:2.8", "controller.C.2": "list:5,8"}
+
+
+@pytest.mark.parametrize("i", [0, 7])
+def test_row_replays_exactly_with_quadctl_simulate(swept, i, tmp_path):
+    """The replay column is a `quadctl simulate` command whose summary.json has the row's
+    metrics, bit for bit."""
+    row = swept.table.iloc[i]
+    args = shlex.split(row["replay"])
+    assert args[:3] == ["quadctl", "simulate", "paper-asmc-noise"]
+    res = runner().invoke(cli, args[1:] + ["--out", str(tmp_path / "r"), "--no-figures"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["seed"] == row["seed"]
+    assert summary["status"] == row["status"]
+    assert summary["t_end"] == row["t_end"]
+    for k, v in summary["metrics"].items():
+        assert (v is None and math.isnan(row[k])) or v == row[k], k
+
+
+# ------------------------------------------------------------------------------------------
+# No lost work
+
+
+def test_interrupted_sweep_resumes_to_the_same_table(swept, tmp_path):
+    """Killed after two chunks (an exception from the chunk hook, as a Ctrl-C would be), then
+    --resume: the final table equals the uninterrupted sweep's."""
+    out = tmp_path / "cut"
+
+    def stop(c):
+        if c == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(small_plan(), out, progress=False, figures=False, on_chunk=stop)
+    assert sorted(p.name for p in (out / "chunks").iterdir()) == [
+        "chunk-00000.parquet", "chunk-00001.parquet"]
+    assert not (out / "runs.parquet").exists()
+    res = run_sweep(small_plan(), out, resume=True, progress=False, figures=False)
+    assert res.chunks_run == 1
+    pd.testing.assert_frame_equal(res.table, swept.table)
+    assert res.table.equals(swept.table)
+
+
+def test_lost_chunks_and_half_written_file_are_redone(swept, tmp_path):
+    out = tmp_path / "lost"
+    run_sweep(small_plan(), out, progress=False, figures=False)
+    chunk_path(out, 0).unlink()
+    chunk_path(out, 2).rename(chunk_path(out, 2).with_name("chunk-00002.parquet.part"))
+    (out / "runs.parquet").unlink()
+    res = run_sweep(small_plan(), out, resume=True, progress=False, figures=False)
+    assert res.chunks_run == 2
+    assert res.table.equals(swept.table)
+    assert not list((out / "chunks").glob("*.part"))
+    # Resuming a finished sweep runs nothing and rewrites the same table.
+    again = run_sweep(small_plan(), out, resume=True, progress=False, figures=False)
+    assert again.chunks_run == 0 and again.table.equals(swept.table)
+
+
+def test_resume_checks_it_is_the_same_sweep(swept, tmp_path):
+    with pytest.raises(SweepError, match="already holds a sweep"):
+        run_sweep(small_plan(), swept.directory, progress=False)
+    with pytest.raises(SweepError, match="different sweep.*runs"):
+        run_sweep(small_plan(runs=13), swept.directory, resume=True, progress=False)
+    with pytest.raises(SweepError, match="different sweep.*seed"):
+        run_sweep(small_plan(seed=5), swept.directory, resume=True, progress=False)
+    with pytest.raises(SweepError, match="no sweep to resume"):
+        run_sweep(small_plan(), tmp_path / "empty", resume=True, progress=False)
+
+
+# ------------------------------------------------------------------------------------------
+# Failures are rows
+
+
+def test_divergence_and_invalid_draws_are_rows(tmp_path):
+    """FL with raw differentiated rates diverges (claim 3); a normal draw of a negative mass is
+    an invalid scenario. Both are rows with their status; the sweep completes."""
+    plan = plan_sweep("paper-fl-noise-raw", 8, vary=["plant.mass=normal:0.6:1.0"],
+                      sets={"sim.duration": 2.0}, seed=3, chunk_size=3)
+    res = run_sweep(plan, tmp_path / "f", progress=False, figures=True)
+    t = res.table
+    masses = np.array(plan.draws["plant.mass"])
+    assert (masses <= 0).any() and (masses > 0).any()
+    bad = t[t["plant.mass"] <= 0]
+    assert (bad["status"] == "invalid").all()
+    assert bad["reason"].str.contains("plant.mass").all()
+    assert bad["final_position_error_m"].isna().all()
+    good = t[t["plant.mass"] > 0]
+    assert set(good["status"]) <= {"diverged", "completed"} and "diverged" in set(good["status"])
+    div = good[good["status"] == "diverged"]
+    assert (div["t_end"] < 2.0).all()
+    s = res.summary
+    assert s["invalid"] == len(bad) and s["completed"] + s["diverged"] == len(good)
+    assert s["success_rate"] == s["completed"] / 8
+
+
+# ------------------------------------------------------------------------------------------
+# Command line
+
+
+def test_cli_sweep_and_resume(tmp_path):
+    out = tmp_path / "cli"
+    args = ["sweep", "paper-asmc", "--runs", "5", "--vary", "plant.mass=uniform:2.3:2.7",
+            "--set", "sim.duration=1.0", "--seed", "9", "--chunk-size", "2", "--out", str(out),
+            "--no-figures", "--quiet"]
+    res = runner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    assert "5 completed" in res.output
+    t = pd.read_parquet(out / "runs.parquet")
+    assert list(t["seed"]) == [9, 10, 11, 12, 13]
+    chunk_path(out, 1).unlink()
+    res = runner().invoke(cli, args + ["--resume"])
+    assert res.exit_code == 0, res.output
+    assert "1 of 3 chunks" in res.output
+    assert pd.read_parquet(out / "runs.parquet").equals(t)
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--vary", "plant.masss=uniform:1:2"], "unknown key"),
+    (["--vary", "plant.mass=gauss:1:2"], "unknown distribution"),
+    (["--vary", "plant.mass=list:-1,-2"], "plant.mass"),
+    (["--vary", "plant.mass=uniform:2:3", "--vary", "plant.mass=uniform:2:3"], "twice"),
+    (["--vary", "sim.seed=list:1,2"], "use --seed"),
+    (["--set", "plant.mass=2", "--vary", "plant.mass=uniform:2:3"], "also given with --set"),
+    (["--scheduler", "tcp://127.0.0.1:1"], "needs --executor dask"),
+    (["--resume"], "no sweep to resume"),
+])
+def test_cli_sweep_errors_are_one_line_exit_2_nothing_written(tmp_path, extra, words):
+    out = tmp_path / "nothing"
+    res = runner().invoke(cli, ["sweep", "paper-asmc", "--runs", "3", "--out", str(out), *extra])
+    assert res.exit_code == 2, res.output
+    err = res.stderr.strip()
+    assert words in err and "\n" not in err
+    assert not out.exists()
+
+
+def test_replay_of_string_and_array_values(tmp_path):
+    """Strings and arrays in the replay command are TOML literals, quoted for the shell."""
+    plan = plan_sweep("paper-asmc-noise", 2, seed=4, chunk_size=2, sets={"sim.duration": 0.5},
+                      vary=["sensor.rates=list:raw,filtered",
+                            "mission.start=list:[10,10,20],[9.5,10,19]"])
+    res = run_sweep(plan, tmp_path / "s", progress=False, figures=True)
+    t = res.table
+    assert list(t["sensor.rates"]) == ["raw", "filtered"]
+    assert list(t["mission.start"]) == ["[10, 10, 20]", "[9.5, 10, 19]"]
+    for i in range(2):
+        args = shlex.split(t["replay"][i])
+        assert f"mission.start={t['mission.start'][i]}" in args
+        out = tmp_path / f"r{i}"
+        r = runner().invoke(cli, args[1:] + ["--out", str(out), "--no-figures"])
+        assert r.exit_code == 0, r.output
+        summary = json.loads((out / "summary.json").read_text())
+        for k, v in summary["metrics"].items():
+            assert (v is None and math.isnan(t[k][i])) or v == t[k][i], k

@@ -27,12 +27,11 @@ METRIC_KEYS = {
 def rk4_held(x0, useq, hold, dt, p):
     """The engine's RK4 with each u of `useq` held for `hold` seconds; states at hold ends."""
     x = np.array(x0, dtype=float)
-    work = [np.empty(12) for _ in range(5)]
     n_sub = int(round(hold / dt))
     out = [x.copy()]
     for j, u in enumerate(useq):
         for i in range(n_sub):
-            rk4_step((j * n_sub + i) * dt, x, u, p, dt, *work)
+            x = np.array(rk4_step((j * n_sub + i) * dt, x, u, p, dt))
         out.append(x.copy())
     return np.array(out)
 
@@ -92,9 +91,8 @@ def test_rk4_order_of_accuracy_is_four():
     errs = []
     for h in (0.04, 0.02, 0.01, 0.005):
         x = x0.copy()
-        work = [np.empty(12) for _ in range(5)]
         for i in range(int(round(T / h))):
-            rk4_step(i * h, x, u, p, h, *work)
+            x = np.array(rk4_step(i * h, x, u, p, h))
         errs.append(np.abs(x - ref).max())
     errs = np.array(errs)
     orders = np.log2(errs[:-1] / errs[1:])

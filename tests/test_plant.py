@@ -42,11 +42,10 @@ def integrate_rk4(x0, u, p, h, n):
     """n steps of the engine's own RK4 step with u held; returns the trajectory (n + 1, 12)."""
     x = np.array(x0, dtype=float)
     u = np.asarray(u, dtype=float)
-    k1, k2, k3, k4, xt = (np.empty(12) for _ in range(5))
     out = np.empty((n + 1, 12))
     out[0] = x
     for i in range(n):
-        rk4_step(i * h, x, u, p, h, k1, k2, k3, k4, xt)
+        x = np.array(rk4_step(i * h, x, u, p, h))
         out[i + 1] = x
     return out
 

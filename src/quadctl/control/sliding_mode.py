@@ -137,48 +137,47 @@ def smc_step(cp, cs, t, y, r, u, internals, work):
     dtheta_d = cs[SM_S_THETAD + 1]
     ddphi_d = wf * wf * (phi_c - phi_d) - 2.0 * wf * dphi_d
     ddtheta_d = wf * wf * (theta_c - theta_d) - 2.0 * wf * dtheta_d
-    # Desired values and their first two derivatives for the six outputs.
-    xd = work[0:6]
-    dxd = work[6:12]
-    ddxd = work[12:18]
+    # Desired values and their first two derivatives for the six outputs, in work[0:18]
+    # (x_d, x_d', x_d'' of output i at work[i], work[6 + i], work[12 + i]); indexed directly,
+    # as slices cost a few ns each per step.
     for a in range(3):
-        xd[a] = r[a]
-        dxd[a] = r[3 + a]
-        ddxd[a] = r[6 + a]
-    xd[3] = phi_d
-    dxd[3] = dphi_d
-    ddxd[3] = ddphi_d
-    xd[4] = theta_d
-    dxd[4] = dtheta_d
-    ddxd[4] = ddtheta_d
-    xd[5] = r[15]
-    dxd[5] = r[16]
-    ddxd[5] = r[17]
-    rr = work[18:24]
+        work[a] = r[a]
+        work[6 + a] = r[3 + a]
+        work[12 + a] = r[6 + a]
+    work[3] = phi_d
+    work[9] = dphi_d
+    work[15] = ddphi_d
+    work[4] = theta_d
+    work[10] = dtheta_d
+    work[16] = ddtheta_d
+    work[5] = r[15]
+    work[11] = r[16]
+    work[17] = r[17]
+    # Bracket of (31) for the six rows, in work[18:24].
     for i in range(6):
-        e = y[i] - xd[i]
-        de = y[6 + i] - dxd[i]
+        e = y[i] - work[i]
+        de = y[6 + i] - work[6 + i]
         s = de + cp[SM_K + i] * e                                           # (28)
         internals[i] = s
-        rr[i] = ddxd[i] - cp[SM_K + i] * de - cp[SM_C + i] * switching(s, mode, Phi)
-    rr[0] += cs[SM_S_U5]
-    rr[1] += cs[SM_S_U6]
-    rr[2] += cp[SM_G] - cs[SM_S_GR]
+        work[18 + i] = work[12 + i] - cp[SM_K + i] * de - cp[SM_C + i] * switching(s, mode, Phi)
+    work[18] += cs[SM_S_U5]
+    work[19] += cs[SM_S_U6]
+    work[20] += cp[SM_G] - cs[SM_S_GR]
     # U = G^-1 r, (31).
     if cp[SM_EXACT] != 0.0:
-        u1 = rr[2] / (math.cos(y[3]) * math.cos(y[4]))
+        u1 = work[20] / (math.cos(y[3]) * math.cos(y[4]))
     else:
-        u1 = rr[2]
+        u1 = work[20]
     if u1 < cp[SM_U1MIN]:
         u1 = cp[SM_U1MIN]
     elif u1 > cp[SM_U1MAX]:
         u1 = cp[SM_U1MAX]
     u[0] = u1
-    u[1] = rr[3] / cp[SM_L]
-    u[2] = rr[4] / cp[SM_L]
-    u[3] = rr[5]
-    internals[6] = rr[0]
-    internals[7] = rr[1]
+    u[1] = work[21] / cp[SM_L]
+    u[2] = work[22] / cp[SM_L]
+    u[3] = work[23]
+    internals[6] = work[18]
+    internals[7] = work[19]
     internals[8] = cs[SM_S_U5]
     internals[9] = cs[SM_S_U6]
     internals[10] = cs[SM_S_GR]

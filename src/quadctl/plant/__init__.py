@@ -6,6 +6,7 @@ from quadctl.plant.model import (
     N_INPUT,
     N_STATE,
     STATE_NAMES,
+    derivative,
     f,
     ground_effect,
     small_angle_accelerations,
@@ -15,6 +16,6 @@ from quadctl.plant.params import ModelParams, PlantParams
 
 __all__ = [
     "INPUT_NAMES", "N_INPUT", "N_STATE", "STATE_NAMES", "ModelParams", "PlantParams",
-    "allocation_matrix", "f", "forces_to_inputs", "ground_effect", "inputs_to_forces",
+    "allocation_matrix", "derivative", "f", "forces_to_inputs", "ground_effect", "inputs_to_forces",
     "small_angle_accelerations", "vector_field",
 ]

@@ -31,38 +31,41 @@ def ground_effect(z, A, z_cg, z0):
 
 
 @hot
-def vector_field(t, x, u, p, xdot):
-    """Write dx/dt of eqs. (5)-(10) into `xdot` (allocation-free, for the hot loop).
+def derivative(t, x, u, p):
+    """dx/dt of eqs. (5)-(10) as a 12-tuple; `x` is a 12-tuple or array (the pure vector field).
 
     `p` is the flat vector of `PlantParams.to_array`; the input scales p[PP_S1..PP_S4] model a
     controller whose nominal mass/inertia differ from the vehicle's (1.0 by default), and
-    p[PP_DX..PP_DZ] are constant disturbance accelerations (zero by default).
+    p[PP_DX..PP_DZ] are constant disturbance accelerations (zero by default). Returning a tuple
+    lets the compiled RK4 keep the state in registers.
     """
-    phi = x[3]
-    theta = x[4]
-    psi = x[5]
-    cph = math.cos(phi)
-    sph = math.sin(phi)
-    cth = math.cos(theta)
-    sth = math.sin(theta)
-    cps = math.cos(psi)
-    sps = math.sin(psi)
+    cph = math.cos(x[3])
+    sph = math.sin(x[3])
+    cth = math.cos(x[4])
+    sth = math.sin(x[4])
+    cps = math.cos(x[5])
+    sps = math.sin(x[5])
     u1 = u[0] * p[PP_S1]
     gr = 0.0
     if p[PP_GE] != 0.0:
         gr = ground_effect(x[2], p[PP_A], p[PP_ZCG], p[PP_Z0])
-    xdot[0] = x[6]
-    xdot[1] = x[7]
-    xdot[2] = x[8]
-    xdot[3] = x[9]
-    xdot[4] = x[10]
-    xdot[5] = x[11]
-    xdot[6] = u1 * (cph * sth * cps + sph * sps) + p[PP_DX]          # (5)
-    xdot[7] = u1 * (cph * sth * sps - sph * cps) + p[PP_DY]          # (6)
-    xdot[8] = u1 * cph * cth - p[PP_G] + gr + p[PP_DZ]               # (7)
-    xdot[9] = u[1] * p[PP_S2] * p[PP_L]                   # (8)
-    xdot[10] = u[2] * p[PP_S3] * p[PP_L]                  # (9)
-    xdot[11] = u[3] * p[PP_S4]                            # (10)
+    return (
+        x[6], x[7], x[8], x[9], x[10], x[11],
+        u1 * (cph * sth * cps + sph * sps) + p[PP_DX],   # (5)
+        u1 * (cph * sth * sps - sph * cps) + p[PP_DY],   # (6)
+        u1 * cph * cth - p[PP_G] + gr + p[PP_DZ],        # (7)
+        u[1] * p[PP_S2] * p[PP_L],                       # (8)
+        u[2] * p[PP_S3] * p[PP_L],                       # (9)
+        u[3] * p[PP_S4],                                 # (10)
+    )
+
+
+@hot
+def vector_field(t, x, u, p, xdot):
+    """`derivative` written into the array `xdot`."""
+    d = derivative(t, x, u, p)
+    for i in range(N_STATE):
+        xdot[i] = d[i]
 
 
 def f(t, x, u, p):

@@ -18,7 +18,7 @@ from quadctl._jit import ERROR_MODEL, hot
 from quadctl.control.feedback_linearization import fl_step
 from quadctl.control.params import KIND_FL
 from quadctl.control.sliding_mode import smc_step
-from quadctl.plant.model import ground_effect, vector_field
+from quadctl.plant.model import derivative, ground_effect
 from quadctl.plant.params import PP_A, PP_G, PP_GE, PP_Z0, PP_ZCG
 from quadctl.reference.smoothstep import N_REF, reference_at
 from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE, measure, sensor_init
@@ -69,21 +69,48 @@ def controller_step(kind, cp, cs, t, y, r, u, internals, work):
 
 
 @hot
-def rk4_step(t, x, u, p, h, k1, k2, k3, k4, xt):
-    """One classic RK4 step of the plant from t to t + h with u held; x is updated in place."""
-    n = x.shape[0]
-    vector_field(t, x, u, p, k1)
-    for i in range(n):
-        xt[i] = x[i] + 0.5 * h * k1[i]
-    vector_field(t + 0.5 * h, xt, u, p, k2)
-    for i in range(n):
-        xt[i] = x[i] + 0.5 * h * k2[i]
-    vector_field(t + 0.5 * h, xt, u, p, k3)
-    for i in range(n):
-        xt[i] = x[i] + h * k3[i]
-    vector_field(t + h, xt, u, p, k4)
-    for i in range(n):
-        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+def _axpy(x, a, k):
+    """x + a k on 12-tuples."""
+    return (x[0] + a * k[0], x[1] + a * k[1], x[2] + a * k[2], x[3] + a * k[3],
+            x[4] + a * k[4], x[5] + a * k[5], x[6] + a * k[6], x[7] + a * k[7],
+            x[8] + a * k[8], x[9] + a * k[9], x[10] + a * k[10], x[11] + a * k[11])
+
+
+@hot
+def _rk4_sum(x, c, k1, k2, k3, k4):
+    """x + c (k1 + 2 k2 + 2 k3 + k4) on 12-tuples."""
+    return (x[0] + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            x[1] + c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            x[2] + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            x[3] + c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            x[4] + c * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            x[5] + c * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+            x[6] + c * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+            x[7] + c * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+            x[8] + c * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+            x[9] + c * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+            x[10] + c * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+            x[11] + c * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
+
+
+@hot
+def rk4_step(t, x, u, p, h):
+    """One classic RK4 step of the plant from t to t + h with u held; returns the new state.
+
+    The state is a 12-tuple (an array is accepted too) so that LLVM keeps it in registers: with
+    arrays for the stages it must assume they alias and goes through memory (~40 % slower).
+    """
+    k1 = derivative(t, x, u, p)
+    k2 = derivative(t + 0.5 * h, _axpy(x, 0.5 * h, k1), u, p)
+    k3 = derivative(t + 0.5 * h, _axpy(x, 0.5 * h, k2), u, p)
+    k4 = derivative(t + h, _axpy(x, h, k3), u, p)
+    return _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
+
+
+@hot
+def _as_state(a):
+    """The 12-tuple of a state array."""
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11])
 
 
 @njit(cache=True, error_model=ERROR_MODEL)
@@ -97,18 +124,13 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
     internals at t = k T (out_* have n_ctrl + 1 rows). `metrics` (N_METRICS) is always filled.
     """
     Tc = n_sub * dt
-    x = x0.copy()
+    x = _as_state(x0)
     r = np.zeros(N_REF)
     y = np.zeros(N_MEAS)
     s_sens = np.zeros(N_SENSOR_STATE)
     u = np.zeros(4)
     internals = np.zeros(max(n_int, 1))
     work = np.zeros(WORK_SIZE)
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    xt = np.empty(12)
     sensor_init(x0, s_sens)
     for i in range(N_METRICS):
         metrics[i] = 0.0
@@ -205,5 +227,5 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
             break
         # Plant: n_sub RK4 steps with u held over the control period.
         for j in range(n_sub):
-            rk4_step(t + j * dt, x, u, plant_p, dt, k1, k2, k3, k4, xt)
+            x = rk4_step(t + j * dt, x, u, plant_p, dt)
     return status, rows

@@ -46,17 +46,13 @@ def _time_vector_field(n, x, u, p, xdot):
 
 @njit(cache=True)
 def _time_rk4(n, x, u, p, dt):
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    xt = np.empty(12)
-    x0 = x.copy()
+    x0 = kernel._as_state(x)
+    xs = x0
     for k in range(n):
         if k % 1000 == 0:
-            x[:] = x0
-        rk4_step(k * dt, x, u, p, dt, k1, k2, k3, k4, xt)
-    return x[0]
+            xs = x0
+        xs = rk4_step(k * dt, xs, u, p, dt)
+    return xs[0]
 
 
 @njit(cache=True)

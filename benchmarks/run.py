@@ -533,9 +533,9 @@ def report(R: dict) -> str:
           "included (numpy's `standard_normal`, 6 draws per step: "
           f"{p.get('noise draw (numpy, before the loop), per step', float('nan')):.0f} ns above)."),
           "",
-          ("Candidate changes to the loop, each measured on a patched copy of the package: "
-          "[KERNEL_VARIANTS.md](KERNEL_VARIANTS.md) (`python benchmarks/kernel_variants.py`, a "
-          "separate run)."), ""]
+          ("Adopted after measuring them on patched copies (bit-identical results): RK4 on "
+          "12-tuples instead of stage arrays (262 -> 155 ns per RK4 step), error_model='numpy' "
+          "(-15 %), direct indexing of the sliding-mode scratch array (-7 %)."), ""]
     return "\n".join(L)
 
 

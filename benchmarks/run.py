@@ -423,7 +423,8 @@ def report(R: dict) -> str:
     rp = R["rotorpy"]
     L += ["## Targets (2-core machine)", "", "| target | measured | met |", "|---|---|---|"]
     L.append(f"| batch throughput of paper-asmc-noise >= 10 M vehicle-steps/s | "
-             f"{thr / 1e6:.2f} M/s (best batch size) | {'yes' if thr >= TARGETS['throughput'] else 'no'} |")
+             f"{thr / 1e6:.2f} M/s (best batch size) | "
+             f"{'yes' if thr >= TARGETS['throughput'] else 'no'} |")
     if big:
         w = big[0]["kernel"]["wall_s"]
         L.append(f"| 1000 runs of 45 s at 1 kHz in < 5 s | {w:.1f} s | "

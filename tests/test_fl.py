@@ -33,7 +33,7 @@ from quadctl.plant.params import ModelParams
 G = 9.81
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def derivation():
     """sympy: differentiate (14)-(16) twice with u1(t), phi(t), theta(t); phi'' = l u2,
     theta'' = l u3 (17)-(18). Returns lambdified (acc, jerk, D, b) and the symbolic D."""

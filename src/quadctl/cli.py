@@ -192,7 +192,8 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
                    "dask, give every worker several chunks.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output directory (default sweeps/<scenario>-<runs>/).")
-@click.option("--resume", is_flag=True, help="Finish the interrupted sweep in the output directory.")
+@click.option("--resume", is_flag=True,
+              help="Finish the interrupted sweep in the output directory.")
 @click.option("--no-figures", is_flag=True, help="Write the tables and summary only.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def sweep_cmd(scenario, runs, vary, sets, seed, executor, scheduler, workers, chunk_size, out,

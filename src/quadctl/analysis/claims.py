@@ -8,7 +8,7 @@ can see exactly what was tested and with which numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -30,7 +30,7 @@ DEFAULT_THRESHOLDS = {
 class ClaimResult:
     """Outcome of one claim: the numbers measured, and PASS or FAIL."""
 
-    claim: "Claim"
+    claim: Claim
     passed: bool
     measured: dict
 

@@ -26,7 +26,8 @@ PARAMETER_SOURCES = {
     "mission.waypoints": ("m", "paper, section 5: via (20, -10, 10), land at (0, 0, 0)"),
     "mission.leg_durations": ("s", "SPEC default: 15 s per leg (peak speed ~4 m/s)"),
     "mission.hold": ("s", "SPEC default: hold the landing point to 45 s"),
-    "mission.start_attitude_deg": ("deg", "paper, eq. (45) block (erratum: 2nd phi(0) is theta(0))"),
+    "mission.start_attitude_deg": ("deg", "paper, eq. (45) block (erratum: 2nd phi(0) is "
+                                          "theta(0))"),
     "mission.psi_d": ("rad", "SPEC default"),
     "sensor.sigma_position": ("m", "paper, section 5: 0.05 m (noise scenarios)"),
     "sensor.sigma_angle": ("rad", "paper, section 5: 0.01 rad (noise scenarios)"),
@@ -54,7 +55,8 @@ PARAMETER_SOURCES = {
     "controller.k_theta": ("1/s", "paper, eq. (45) block: k_theta = 5"),
     "controller.sigma": ("-", "paper, section 5: S used instead of sign(S)"),
     "controller.boundary_layer": ("-", "width Phi of sat(S/Phi), when selected"),
-    "controller.inverse": ("-", "SPEC 4: exact G^-1 by default; the paper's small-angle G^-1 optional"),
+    "controller.inverse": ("-", "SPEC 4: exact G^-1 by default; the paper's small-angle G^-1 "
+                                "optional"),
     "controller.gamma": ("-", "paper, eq. (45) block: Gamma = diag(1, 1, 0, 0, 0, 0)"),
     "controller.omega": ("-", "SPEC default: Omega = 1 on z"),
     "controller.angle_limit_deg": ("deg", "SPEC default: saturation of phi_c, theta_c"),
@@ -80,7 +82,8 @@ def flatten(data: dict, prefix: str = "") -> dict:
 def parameter_rows(scenario) -> list[dict]:
     """Rows (key, value, unit, source) of every parameter of `scenario`."""
     rows = []
-    for key, value in flatten(scenario.model_dump(exclude={"name", "description", "figures"})).items():
+    data = scenario.model_dump(exclude={"name", "description", "figures"})
+    for key, value in flatten(data).items():
         if key == "controller.kind":
             continue
         unit, source = PARAMETER_SOURCES.get(key, ("", ""))

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from quadctl._jit import hot
 
 # Controller parameter vector.
@@ -41,7 +40,7 @@ FL_INTERNALS = ("u1_dot", "u1_ddot", "v1", "v2", "v3", "ex_ddot", "ex_dddot")
 
 @hot
 def fl_terms(phi, theta, dphi, dtheta, u1, du1, l, D, b):
-    """Decoupling matrix D (flat, row-major) and drift b of [x^(4), y^(4), z^(4)], corrected (23)."""
+    """D (flat, row-major) and drift b of [x^(4), y^(4), z^(4)]: the corrected (23)."""
     cph = math.cos(phi)
     sph = math.sin(phi)
     cth = math.cos(theta)

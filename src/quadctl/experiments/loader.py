@@ -112,7 +112,7 @@ def _defaults_at(data: dict, parts: list[str]):
 def format_validation_error(exc: ValidationError, origin: str) -> str:
     """One line: the first offending key, its value, and what is allowed."""
     err = exc.errors()[0]
-    loc = [str(p) for p in err["loc"] if not (isinstance(p, str) and p in ("FLParams", "SMCParams"))]
+    loc = [str(p) for p in err["loc"]]
     # Drop the union tag pydantic inserts for the discriminated controller.
     if len(loc) >= 2 and loc[0] == "controller" and loc[1] in ("fl", "asmc", "smc"):
         loc = [loc[0]] + loc[2:]

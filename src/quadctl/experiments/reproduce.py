@@ -8,7 +8,7 @@ summaries only (the numbers of summary.json), which is all the claims read.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Callable
 
 from quadctl.analysis.claims import DERIVED_SCENARIOS, required_scenarios
 from quadctl.experiments.loader import load_scenario

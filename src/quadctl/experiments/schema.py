@@ -7,7 +7,7 @@ the paper's value or the SPEC default; unknown keys are errors.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -18,7 +18,7 @@ from quadctl.reference.smoothstep import Mission
 from quadctl.sensors.estimation import SensorParams
 from quadctl.sim.params import SimParams
 
-ControllerParams = Annotated[Union[FLParams, SMCParams], Field(discriminator="kind")]
+ControllerParams = Annotated[FLParams | SMCParams, Field(discriminator="kind")]
 
 
 class Scenario(Params):

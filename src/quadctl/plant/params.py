@@ -76,7 +76,7 @@ class PlantParams(Params):
     ground_effect: bool = False
     disturbance: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    def to_array(self, model: "ModelParams | None" = None) -> np.ndarray:
+    def to_array(self, model: ModelParams | None = None) -> np.ndarray:
         """Flat vector for the compiled plant; `model` is what the controller believes."""
         p = np.zeros(N_PLANT_PARAMS)
         p[PP_G] = self.g
@@ -106,7 +106,7 @@ class ModelParams(Params):
     g: NonNegative = 9.81
 
     @classmethod
-    def from_plant(cls, plant: PlantParams) -> "ModelParams":
+    def from_plant(cls, plant: PlantParams) -> ModelParams:
         return cls(mass=plant.mass, J1=plant.J1, J2=plant.J2, J3=plant.J3, l=plant.l, g=plant.g)
 
 

@@ -92,7 +92,8 @@ class Result:
     @cached_property
     def derived(self) -> dict:
         """Signals computed from the record: true ground effect g_r at the true z, rotor forces
-        F1..F4 by the mixer (inverse of eq. 4), and for sliding mode the true slack inputs u5, u6."""
+        F1..F4 by the mixer (inverse of eq. 4), and for sliding mode the true slack inputs u5,
+        u6."""
         p = self.scenario.plant
         z = self.x[:, 2]
         gr = np.array([_ground_effect(zi, p.A, p.z_cg, p.z0) for zi in z]) if p.ground_effect \

@@ -229,7 +229,9 @@ CLAIMS = (
 DERIVED_SCENARIOS = {
     "paper-asmc-noise-ideal-thrust": (
         "paper-asmc-noise", {"controller.u1_min_g": float("-inf"),
-                             "controller.u1_max_g": float("inf")}),
+                             "controller.u1_max_g": float("inf"),
+                             "description": "ASMC with ground effect and noise, ideal reversible "
+                                            "thrust (u1 unclipped), for claim 8"}),
 }
 
 

@@ -48,7 +48,9 @@ def summary_metrics(km, controller, final_x, final_u, final_int) -> dict:
             "rms_error_y_m": math.sqrt(km[K.M_SSE_Y] / rows),
             "rms_error_z_m": math.sqrt(km[K.M_SSE_Z] / rows),
             "max_position_error_m": km[K.M_MAX_ERR],
-            "max_tilt_deg_after_5s": math.degrees(km[K.M_MAX_TILT_5]),
+            # -1: no row at or after the window's start (diverged before it): undefined.
+            "max_tilt_deg_after_5s": (math.degrees(km[K.M_MAX_TILT_5])
+                                      if km[K.M_MAX_TILT_5] >= 0.0 else nan),
             "u1_rms_minus_g": math.sqrt(km[K.M_SS_U1G] / rows),
             "tv_u2": km[K.M_TV_U2],
             "tv_u3": km[K.M_TV_U3],

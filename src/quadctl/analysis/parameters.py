@@ -62,7 +62,8 @@ PARAMETER_SOURCES = {
     "controller.angle_limit_deg": ("deg", "SPEC default: saturation of phi_c, theta_c"),
     "controller.u1_min_g": ("g", "physical thrust range: u1 >= 0 (ideal thrust: -inf)"),
     "controller.u1_max_g": ("g", "SPEC default: u1 <= 2.5 g"),
-    "controller.filter_omega": ("rad/s", "SPEC default: command filter; below ~25 rad/s unstable"),
+    "controller.filter_omega": ("rad/s", "SPEC default: command filter (SPEC: unstable below "
+                                         "~25 rad/s; measured here: below ~15)"),
     "controller.literal37": ("-", "erratum demonstration: the printed sign of (37)"),
 }
 

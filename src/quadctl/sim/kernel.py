@@ -42,7 +42,7 @@ M_SSE_Y = 1
 M_SSE_Z = 2
 M_ROWS = 3           # rows recorded
 M_MIN_Z = 4          # min true z [m]
-M_MAX_TILT_5 = 5     # max(|phi|, |theta|) for t >= 5 s [rad]
+M_MAX_TILT_5 = 5     # max(|phi|, |theta|) for t >= 5 s [rad]; -1 if no such row
 M_SS_U1G = 6         # sum (u1 - g)^2
 M_TV_U2 = 7          # total variation of u2
 M_TV_U3 = 8          # total variation of u3
@@ -136,6 +136,7 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
         metrics[i] = 0.0
     metrics[M_MIN_Z] = np.inf
     metrics[M_T_ENTER] = -1.0
+    metrics[M_MAX_TILT_5] = -1.0
     g = plant_p[PP_G]
     ge_on = plant_p[PP_GE] != 0.0
     t_total = n_ctrl * Tc

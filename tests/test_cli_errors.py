@@ -24,6 +24,10 @@ def runner() -> CliRunner:
 MALFORMED = "[plant\nmass = 2.5\n"
 WRONG_TYPE = '[plant]\nmass = "heavy"\n[controller]\nkind = "fl"\n'
 
+BOOL_AS_NUMBER = "[plant]\nmass = true\n"            # strict: no silent bool -> 1.0
+NUMBER_AS_BOOL = "[plant]\nground_effect = 1\n"      # strict: no silent 1 -> True
+NO_KIND = "[controller]\nC = [5.0, 5.0, 5.0, 1.0, 1.0, 1.0]\n"
+
 P = pytest.param
 # (args before --out, file to write or None, words the one-line message must contain)
 CASES = [
@@ -42,6 +46,15 @@ CASES = [
     P(["simulate", "paper-fl", "--no-such-option"], None, ["--no-such-option"],
       id="unknown-option"),
     P(["bogus-command"], None, ["bogus-command"], id="unknown-command"),
+    P(["simulate", "{file}"], BOOL_AS_NUMBER, ["plant.mass", "True"], id="bool-as-number"),
+    P(["simulate", "{file}"], NUMBER_AS_BOOL, ["plant.ground_effect"], id="number-as-bool"),
+    P(["simulate", "{file}"], NO_KIND, ["controller.kind", "missing"], id="controller-no-kind"),
+    P(["simulate", "paper-asmc", "--set", "controller.literal=true"], None,
+      ["controller.literal", "literal37"], id="key-of-the-other-controller"),
+    P(["simulate", "paper-fl", "--set", "sim.duration=1e9"], None, ["plant steps"],
+      id="run-too-long"),
+    P(["simulate", "paper-fl", "--set", "sim.dt=1e-9"], None, ["plant steps"],
+      id="dt-too-small"),
 ]
 
 
@@ -130,3 +143,19 @@ def test_user_toml_runs_like_the_named_scenario(tmp_path):
     assert res.exit_code == 0, (res.stdout, res.stderr, res.exception)
     s2 = json.loads((out2 / "summary.json").read_text())
     assert s2["seed"] == 5 and s2["t_end"] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_out_under_a_file_is_one_line(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    res = runner().invoke(cli, ["simulate", "paper-fl", "--set", "sim.duration=0.1",
+                                "--out", str(blocker / "run"), "--no-figures"])
+    assert res.exit_code == 2
+    assert len(res.stderr.splitlines()) == 1 and "--out" in res.stderr
+    assert blocker.read_text() == "x"
+
+
+def test_a_directory_is_not_a_scenario(tmp_path):
+    res = runner().invoke(cli, ["simulate", str(tmp_path), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "is a directory" in res.stderr
+    assert not (tmp_path / "o").exists()

@@ -38,6 +38,9 @@ def report(tmp_path_factory):
     base = tmp_path_factory.mktemp("reproduce")
     out = base / "report"
     out.mkdir()
+    # An earlier report (its markers) with a stray file: replaced as a whole.
+    (out / "index.html").write_text("<html>old report</html>")
+    (out / "claims.json").write_text("[]")
     (out / STRAY).write_text("left over")
     (out / "runs").mkdir()
     (out / "runs" / "old-run-9").mkdir()
@@ -298,3 +301,21 @@ def test_bad_option_is_one_line_exit_2_and_writes_nothing(tmp_path, bad):
     assert len(lines) == 1, f"stderr of {bad} is {len(lines)} lines: {res.stderr!r}"
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_directory_that_is_not_a_report_is_refused_and_kept(tmp_path, monkeypatch):
+    """Replacing the report must never delete a user's files: a non-empty directory without a
+    previous report, and the current directory (or one containing it), are refused up front."""
+    user = tmp_path / "project"
+    user.mkdir()
+    (user / "thesis.tex").write_text("precious")
+    res = invoke("reproduce", "--out", str(user), "--seeds", "1", "--formats", "png")
+    assert res.exit_code == 2
+    assert "not a quadctl report" in res.output
+    assert (user / "thesis.tex").read_text() == "precious"
+    monkeypatch.chdir(user)
+    for out in (".", str(tmp_path)):
+        res = invoke("reproduce", "--out", out, "--seeds", "1", "--formats", "png")
+        assert res.exit_code == 2, out
+        assert "current directory" in res.output or "not a quadctl report" in res.output
+    assert (user / "thesis.tex").read_text() == "precious"

@@ -3,9 +3,11 @@
 A verified, compiled reproduction of D. Lee, H. J. Kim, S. Sastry, "Feedback Linearization vs.
 Adaptive Sliding Mode Control for a Quadrotor Helicopter", IJCAS 7(3), 2009.
 
->>> import quadctl
->>> result = quadctl.simulate(quadctl.load_scenario("paper-fl"))
->>> result.status, round(result.metrics["final_position_error_m"], 3)
+Example::
+
+    import quadctl
+    result = quadctl.simulate(quadctl.load_scenario("paper-fl"))
+    result.status, result.metrics["final_position_error_m"]     # ("completed", 2.8e-06)
 """
 
 __version__ = "0.1.0"

@@ -33,6 +33,15 @@ def _overrides(items) -> dict:
     return out
 
 
+def _writable_dir(path: Path) -> None:
+    """Create the output directory `path` now, so that a bad --out fails before any work."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out '{path}': cannot create the directory ({exc.strerror}: "
+                        f"'{exc.filename}')") from None
+
+
 def _load(scenario: str, sets, seed: int | None = None):
     over = _overrides(sets)
     if seed is not None:
@@ -80,9 +89,10 @@ def cli():
 @cli.command("scenarios")
 def scenarios_cmd():
     """List the named scenarios with a one-line description."""
-    for name in scenario_names():
-        sc = load_scenario(name)
-        click.echo(f"{name:28s} {sc.description}")
+    names = scenario_names()
+    width = max(len(n) for n in names) + 2
+    for name in names:
+        click.echo(f"{name:{width}s}{load_scenario(name).description}")
 
 
 @cli.command("simulate")
@@ -100,8 +110,9 @@ def simulate_cmd(scenario, seed, sets, out, no_figures):
     from quadctl.sim.engine import simulate
 
     sc = _load(scenario, sets, seed)
+    out = out or Path("runs") / f"{sc.name}-{sc.sim.seed}"
+    _writable_dir(out)
     result = simulate(sc)
-    out = out or Path("runs") / f"{sc.name}-{result.seed}"
     result.save(out, figures=not no_figures)
     m = result.metrics
     click.echo(f"{sc.name} [{result.controller}] seed {result.seed}: {result.status} "
@@ -128,8 +139,18 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
     import time
 
     from quadctl.analysis.claims import DEFAULT_THRESHOLDS
-    from quadctl.analysis.report import fmt_measured, write_report
+    from quadctl.analysis.report import (
+        ReportDirectoryError,
+        check_report_directory,
+        fmt_measured,
+        write_report,
+    )
     from quadctl.experiments.reproduce import run_study
+
+    try:
+        check_report_directory(out)
+    except ReportDirectoryError as exc:
+        raise UserError(str(exc)) from None
 
     thresholds = {}
     for item in criteria:
@@ -154,7 +175,7 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
     study = run_study(seeds, progress=progress)
     click.echo("writing figures and report ...", err=True)
     claims = write_report(study, out, thresholds=thresholds, formats=fmts,
-                          elapsed=time.perf_counter() - t0,
+                          started=t0,
                           command="quadctl reproduce " + " ".join(sys.argv[2:]))
     n_pass = sum(c.passed for c in claims)
     click.echo(f"\n{n_pass}/{len(claims)} claims reproduced "
@@ -236,8 +257,11 @@ def animate_cmd(run_dir, out, fps, stride):
         raise UserError(f"--fps {fps}: must be at least 1")
     if stride is not None and stride < 1:
         raise UserError(f"--stride {stride}: must be at least 1")
+    target = out or Path(run_dir) / "flight.gif"
+    if out is not None:
+        _writable_dir(target.parent)
     try:
-        path = animate(run_dir, out or Path(run_dir) / "flight.gif", fps=fps, stride=stride)
+        path = animate(run_dir, target, fps=fps, stride=stride)
     except RunDataError as exc:
         raise UserError(str(exc)) from None
     click.echo(f"wrote {path}")

@@ -48,6 +48,7 @@ class Claim:
     criterion: str
     scenarios: tuple
     check: Callable = field(repr=False)
+    quote: str = ""
 
     def evaluate(self, runs: dict, th: dict) -> ClaimResult:
         passed, measured = self.check(runs, th)
@@ -184,45 +185,71 @@ def _s1(runs, th):
 CLAIMS = (
     Claim("1", "FL tracks the mission without noise or ground effect (Figs. 3-5)",
           "paper-fl: final position error < 0.05 m; |phi|, |theta| < 10 deg after 5 s",
-          ("paper-fl",), _c1),
+          ("paper-fl",), _c1,
+          quote="As we can see in Figs. 3-5, the feedback-linearization controller yields a "
+                "satisfactory result when there is no noise. (section 5)"),
     Claim("2", "the internal dynamics (phi, theta) of FL are stable (Fig. 4)",
           "paper-fl: completed, |phi|, |theta| < 10 deg after 5 s (bounded, as in 1)",
-          ("paper-fl",), _c1),
+          ("paper-fl",), _c1,
+          quote="Fig. 4 shows that the internal dynamics of FL controller are stable. (section 5)"),
     Claim("3", "FL is not robust to ground effect and sensor noise (section 5)",
           "paper-fl-ground: final z > 0.3 m (does not land); paper-fl-noise-raw: diverged, "
-          "every seed", ("paper-fl-ground", "paper-fl-noise-raw"), _c3),
+          "every seed", ("paper-fl-ground", "paper-fl-noise-raw"), _c3,
+          quote="with uncertainty and sensor noise, the FL controller does not guarantee the "
+                "stability, and the resulting trajectory and state variables diverge. "
+                "(section 5)"),
     Claim("4", "ASMC completes the mission with ground effect, no noise (Figs. 6-8)",
           "paper-asmc: final |x|, |y| < 0.05 m, 0 <= final z <= 0.1 m", ("paper-asmc",),
-          _landing("paper-asmc")),
+          _landing("paper-asmc"),
+          quote="Although the sliding mode controller also performs well, [...] (section 5, on "
+                "Figs. 6-8)"),
     Claim("5", "ASMC robustly completes the mission under uncertainty and noise (Figs. 9-11)",
           "paper-asmc-noise: as 4 for every seed, none diverged", ("paper-asmc-noise",),
-          _landing("paper-asmc-noise")),
+          _landing("paper-asmc-noise"),
+          quote="the adaptive sliding mode controller robustly completes the mission under "
+                "uncertainty and sensor noise as we can see in Figs. 9 and 10. (section 5)"),
     Claim("6", "the altitude profile has no overshoot at landing (section 5)",
           "paper-asmc, paper-asmc-noise: min z >= -0.01 m", ("paper-asmc", "paper-asmc-noise"),
-          _c6),
+          _c6,
+          quote="To land safely, extra care has been taken so that the altitude profile does not "
+                "contain any overshoot. (section 5)"),
     Claim("7", "the estimates u5_hat, u6_hat, g_r_hat converge to the true values (Figs. 12-13)",
           "paper-asmc: |u5 - u5_hat|, |u6 - u6_hat| < 0.01 at the end; mean |g_r - g_r_hat| "
-          "over the last 5 s below that of the first 5 s under z0", ("paper-asmc",), _c7),
+          "over the last 5 s below that of the first 5 s under z0", ("paper-asmc",), _c7,
+          quote="the adaptive sliding mode controller achieved good estimates of the auxiliary "
+                "inputs and the ground effect both with and without the sensor noise "
+                "(section 5)"),
     Claim("8", "adaptive SMC needs smaller inputs than non-adaptive SMC (section 4.2)",
           "at equal landing accuracy (non-adaptive c3 = 50 lands, mean over seeds, at least as "
           "close as ASMC or within 0.05 m, "
           "ideal reversible thrust for both), rms(u1 - g) of SMC >= 3x ASMC's; with c3 = 5 SMC "
           "lands higher than ASMC", ("paper-smc-noise-highgain", "paper-asmc-noise-ideal-thrust",
-                                     "paper-smc-noise"), _c8),
+                                     "paper-smc-noise"), _c8,
+          quote="the adaptive sliding mode controller requires smaller input magnitude, which is "
+                "a clear advantage in terms of reduced chattering and power efficiency. "
+                "(section 4.2)"),
     Claim("8b", "(finding) with a real thrust range the non-adaptive gain cannot buy accuracy",
           "paper-smc-noise-highgain-clipped (u1 in [0, 2.5 g]): final z > 0.1 m, every seed",
-          ("paper-smc-noise-highgain-clipped",), _c8b),
+          ("paper-smc-noise-highgain-clipped",), _c8b,
+          quote="(not in the paper: a finding of this reproduction)"),
     Claim("9", "without noise FL's inputs are smoother than ASMC's (Fig. 5 vs Fig. 8)",
-          "total variation of u2 and u3: paper-fl < paper-asmc", ("paper-fl", "paper-asmc"), _c9),
+          "total variation of u2 and u3: paper-fl < paper-asmc", ("paper-fl", "paper-asmc"), _c9,
+          quote="the feedback linearization uses more efficient inputs without chattering, when "
+                "compared with the sliding mode controller (Fig. 4 vs. Fig. 7, and Fig. 5 vs. "
+                "Fig. 8). (section 5)"),
     Claim("E1", "erratum (22)-(24): the FL law as printed",
           "paper-fl-literal diverges within 2 s; the corrected law is claim 1",
-          ("paper-fl-literal",), _e1),
+          ("paper-fl-literal",), _e1,
+          quote="(erratum: the law (22)-(24) as printed; SPEC section 2)"),
     Claim("E2", "erratum (37): theta_d printed with the wrong sign",
           "paper-asmc-literal diverges or ends > 1 m off; the corrected sign ends < 1 m off",
-          ("paper-asmc-literal", "paper-asmc"), _e2),
+          ("paper-asmc-literal", "paper-asmc"), _e2,
+          quote="theta_d = e'_x + k_theta e_x (37), as printed"),
     Claim("S1", "(SPEC 5) at 100 Hz the paper's gains do not survive the noise",
           "paper-asmc-noise-100hz: every seed fails claim 5's criterion or tilts >= 30 deg "
-          "after 5 s", ("paper-asmc-noise-100hz",), _s1),
+          "after 5 s", ("paper-asmc-noise-100hz",), _s1,
+          quote="(not in the paper: SPEC section 5, 'At 100 Hz the paper's gains do not survive "
+                "the noise with any filter tried')"),
 )
 
 # Scenarios that the claims need but that are variants of a named one (name -> (base, overrides)).

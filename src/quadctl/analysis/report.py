@@ -13,6 +13,7 @@ import json
 import math
 import shutil
 import tempfile
+import time
 from datetime import datetime, UTC
 from pathlib import Path
 
@@ -28,6 +29,7 @@ ERRATA = (
     ("(23)", "columns 2-3 of the decoupling matrix swapped relative to [u1'', u2, u3]; l missing",
      "D = [[s th, 0, l u1 c th], [-s ph, -l u1 c ph, 0], [c ph c th, -l u1 s ph c th, "
      "-l u1 s th c ph]]"),
+    ("(23)-(24)", "several u1 where u1' belongs", "u1' in the 2 u1' dtheta, 2 u1' dphi terms"),
     ("(23)-(24)", "dtheta where dphi belongs in rows 2-3", "dphi in rows 2-3"),
     ("(24) row 3", "(dtheta^2 - dphi^2)", "(dtheta^2 + dphi^2)"),
     ("(37)", "theta_d = e'_x + k_theta e_x", "theta_d = -(e'_x + k_theta e_x): x'' ~ g theta"),
@@ -71,14 +73,43 @@ def fmt_measured(measured: dict) -> str:
 
 # ----------------------------------------------------------------------------------------------
 
-def write_report(study, out, *, thresholds=None, formats=("png", "svg"), elapsed=None,
+class ReportDirectoryError(ValueError):
+    """The output directory exists and is not a quadctl report (one-line message)."""
+
+
+REPORT_MARKERS = ("index.html", "claims.json")
+
+
+def check_report_directory(out) -> Path:
+    """`out`, if a report may be written there: it does not exist, is empty, or holds a previous
+    report (which is then replaced). Anything else, and any directory that contains the current
+    one, is refused, so that replacing the report can never delete a user's files."""
+    out = Path(out)
+    if not out.exists():
+        return out
+    if not out.is_dir():
+        raise ReportDirectoryError(f"--out '{out}' exists and is not a directory")
+    here = Path.cwd().resolve()
+    if out.resolve() == here or out.resolve() in here.parents:
+        raise ReportDirectoryError(f"--out '{out}' is the current directory or contains it; "
+                                   "give a new or report directory, e.g. report/")
+    if any(out.iterdir()) and not all((out / m).is_file() for m in REPORT_MARKERS):
+        raise ReportDirectoryError(f"--out '{out}' is a non-empty directory that is not a "
+                                   "quadctl report; give a new, empty or report directory")
+    return out
+
+
+def write_report(study, out, *, thresholds=None, formats=("png", "svg"), started=None,
                  command="quadctl reproduce"):
     """Write the report of `study` into `out`; returns the list of ClaimResult.
 
     The report is assembled in a temporary directory beside `out` and moved into place at the
-    end, so an interrupted run leaves no half-written report.
+    end, so an interrupted run leaves no half-written report. A previous report in `out` is
+    replaced; any other non-empty directory is refused (`check_report_directory`).
+    `started` is the `time.perf_counter()` of the start of the study, for the stated run time
+    (simulations and figures).
     """
-    out = Path(out)
+    out = check_report_directory(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
     try:
@@ -88,6 +119,7 @@ def write_report(study, out, *, thresholds=None, formats=("png", "svg"), elapsed
         _write_claims_json(claims, tmp / "claims.json")
         metrics = _metric_rows(study)
         _write_metrics_csv(metrics, tmp / "metrics.csv")
+        elapsed = None if started is None else time.perf_counter() - started
         doc = _document(study, claims, figures, metrics, elapsed, command)
         (tmp / "report.md").write_text(_markdown(doc))
         (tmp / "index.html").write_text(_html(doc))
@@ -110,7 +142,8 @@ def _write_runs(study, d: Path):
 
 def _write_claims_json(claims, path: Path):
     path.write_text(json.dumps([
-        {"claim": c.claim.key, "paper": c.claim.paper, "criterion": c.claim.criterion,
+        {"claim": c.claim.key, "paper": c.claim.paper, "quote": c.claim.quote,
+         "criterion": c.claim.criterion,
          "scenarios": list(c.claim.scenarios), "measured": c.measured, "verdict": c.verdict}
         for c in claims], indent=2))
 
@@ -195,7 +228,7 @@ def _write_figures(study, d: Path, formats) -> list[dict]:
             ("z", "u1"), "Adaptive vs non-adaptive sliding mode at landing (section 4.2)",
             "Without adaptation the ground effect leaves an altitude offset ~ g_r/(c3 k3). "
             "Raising c3 to 50 lands within 5 cm only with an ideal reversible thrust and about "
-            "ten times the input activity; with a real thrust range the amplified noise "
+            "nine times ASMC's rms(u1 - g); with a real thrust range the amplified noise "
             "saturates u1 and the vehicle cannot land.", t_range=(28.0, 45.0))
     compare("extra05_control_rate",
             {"1 kHz": R["paper-asmc-noise"], "100 Hz": R["paper-asmc-noise-100hz"]},
@@ -221,9 +254,9 @@ def _document(study, claims, figures, metrics, elapsed, command) -> list:
                  + (f"; {elapsed:.1f} s in all." if elapsed is not None else ".")),
            ("p", f"**{n_pass} of {len(claims)} claims reproduced.**"),
            ("h2", "Claims"),
-           ("table", ["#", "the paper says", "criterion", "measured", "verdict"],
-            [[c.claim.key, c.claim.paper, c.claim.criterion, fmt_measured(c.measured), c.verdict]
-             for c in claims]),
+           ("table", ["#", "claim", "the paper's words", "criterion", "measured", "verdict"],
+            [[c.claim.key, c.claim.paper, c.claim.quote, c.claim.criterion,
+              fmt_measured(c.measured), c.verdict] for c in claims]),
            ("p", "Claim 8 note: with the thrust clipped to its physical range [0, 2.5 g] no gain "
                  "c3 makes the non-adaptive SMC land under noise (claim 8b), so input magnitudes "
                  "at equal landing accuracy are compared with an idealised, reversible thrust for "

@@ -63,7 +63,11 @@ def fl_terms(phi, theta, dphi, dtheta, u1, du1, l, D, b):
 
 @hot
 def fl_terms_literal(phi, theta, dphi, dtheta, u1, du1, D, b):
-    """D and b exactly as printed in (23)-(24), errors included (for the erratum demonstration)."""
+    """D and b of the law (24) exactly as printed, errors included (erratum demonstration).
+
+    (23) also prints u1 where u1' belongs in its drift vector; the law (24), which is what a
+    reader implements, has u1' there, so this follows (24).
+    """
     cph = math.cos(phi)
     sph = math.sin(phi)
     cth = math.cos(theta)

@@ -45,6 +45,8 @@ def scenario_data(name_or_path: str | Path) -> tuple[dict, str]:
         return data, s
     path = Path(s)
     if path.suffix == ".toml" or path.exists():
+        if path.is_dir():
+            raise ScenarioError(f"scenario '{s}' is a directory; expected a .toml file")
         if not path.is_file():
             raise ScenarioError(f"scenario file '{s}' does not exist")
         data = _read_toml(path.read_text(), f"scenario file '{s}'")
@@ -113,16 +115,21 @@ def format_validation_error(exc: ValidationError, origin: str) -> str:
     """One line: the first offending key, its value, and what is allowed."""
     err = exc.errors()[0]
     loc = [str(p) for p in err["loc"]]
-    # Drop the union tag pydantic inserts for the discriminated controller.
+    # Drop the union tag pydantic inserts for the discriminated controller (but remember it).
+    kind = None
     if len(loc) >= 2 and loc[0] == "controller" and loc[1] in ("fl", "asmc", "smc"):
+        kind = loc[1]
         loc = [loc[0]] + loc[2:]
     key = ".".join(loc) or "(top level)"
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
-        msg = f"unknown key; allowed here: {', '.join(_allowed_keys(loc))}"
+        msg = f"unknown key; allowed here: {', '.join(_allowed_keys(loc, kind))}"
     elif err["type"] == "union_tag_invalid":
         tag = err.get("ctx", {}).get("tag", "?")
         msg = f"unknown controller kind {tag!r}; allowed: fl, asmc, smc"
+    elif err["type"] == "union_tag_not_found":
+        return f"{origin}: controller.kind: missing; a [controller] section needs kind = " \
+               "\"fl\", \"asmc\" or \"smc\""
     elif msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
     value = err.get("input")
@@ -130,12 +137,13 @@ def format_validation_error(exc: ValidationError, origin: str) -> str:
     return f"{origin}: {key}{shown}: {msg}"
 
 
-def _allowed_keys(loc: list[str]) -> list[str]:
-    """Keys allowed in the section that holds the unknown key `loc`."""
+def _allowed_keys(loc: list[str], kind: str | None = None) -> list[str]:
+    """Keys allowed in the section that holds the unknown key `loc` (for the controller, those
+    of its `kind`)."""
     model: Any = Scenario
     for part in loc[:-1]:
         if part == "controller":
-            return sorted(set(FLParams.model_fields) | set(SMCParams.model_fields))
+            return list((FLParams if kind == "fl" else SMCParams).model_fields)
         field = model.model_fields.get(part)
         if field is None or not isinstance(field.annotation, type):
             break
@@ -171,10 +179,33 @@ def load_scenario(name_or_path: str | Path | Scenario = "paper-fl", /, overrides
     all_over.update({k.replace("__", "."): v for k, v in kwargs.items()})
     for key, value in all_over.items():
         apply_override(data, key, value)
+    return validate_scenario(data, origin)
+
+
+def validate_scenario(data: dict, origin: str) -> Scenario:
+    """Validate raw scenario data strictly: no silent conversion of a string or a bool to a
+    number, or of a number to a bool (TOML arrays are taken as the tuples they describe).
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the first offending key, its value and what is allowed.
+    """
     try:
-        return Scenario.model_validate(data)
+        return Scenario.model_validate(_tuples(data), strict=True)
     except ValidationError as exc:
         raise ScenarioError(format_validation_error(exc, origin)) from None
+
+
+def _tuples(obj):
+    """TOML data with arrays as tuples and numpy scalars as Python scalars (for strict mode)."""
+    if isinstance(obj, dict):
+        return {k: _tuples(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return tuple(_tuples(v) for v in obj)
+    if hasattr(obj, "item") and hasattr(obj, "dtype"):
+        return obj.item()
+    return obj
 
 
 def _lists(obj):

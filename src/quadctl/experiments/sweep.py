@@ -44,8 +44,8 @@ import numpy as np
 from quadctl.experiments.loader import (
     ScenarioError,
     apply_override,
-    format_validation_error,
     scenario_data,
+    validate_scenario,
 )
 from quadctl.experiments.vary import Vary, parse_vary, toml_literal
 
@@ -226,17 +226,10 @@ def _central(v: Vary):
 def build_scenario(data: dict, overrides: Sequence, origin: str):
     """The scenario of raw TOML `data` with `overrides` (key, value) applied in order, exactly as
     `load_scenario` does for ``quadctl simulate --set``."""
-    from pydantic import ValidationError
-
-    from quadctl.experiments.schema import Scenario
-
     d = copy.deepcopy(data)
     for key, value in overrides:
         apply_override(d, key, copy.deepcopy(value))
-    try:
-        return Scenario.model_validate(d)
-    except ValidationError as exc:
-        raise ScenarioError(format_validation_error(exc, origin)) from None
+    return validate_scenario(d, origin)
 
 
 def run_chunk(task: dict, *, parallel: bool = True):
@@ -384,6 +377,7 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
     elif manifest.exists() or (d / "chunks").exists():
         raise SweepError(f"{d}/ already holds a sweep: pass --resume to finish it, or choose "
                          "another --out")
+    new_dir = not d.exists()
     (d / "chunks").mkdir(parents=True, exist_ok=True)
     if not resume:
         _atomic_text(manifest, json.dumps(plan.manifest(), indent=2))
@@ -407,6 +401,14 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
                 finish(c, run_chunk(plan.task(c), parallel=True))
         elif todo:
             _run_dask(plan, todo, scheduler, n_workers, finish)
+    except SweepError:
+        # Nothing ran (e.g. no scheduler at that address): leave no half-started sweep behind.
+        if not resume and not any((d / "chunks").iterdir()):
+            manifest.unlink(missing_ok=True)
+            (d / "chunks").rmdir()
+            if new_dir and not any(d.iterdir()):
+                d.rmdir()
+        raise
     finally:
         bar.close()
     seconds = time.perf_counter() - t0

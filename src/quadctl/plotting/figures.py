@@ -382,14 +382,20 @@ def ground_effect(result, *, second=None, zoom_from: float = 25.0, title=True) -
     return fig
 
 
+RUN_FIGURES = ("path3d", "states", "inputs", "slack", "ground_effect")
+
+
 def run_figures(result, directory) -> list[Path]:
     """Write the PNG set for one run into `directory`; returns the paths written.
 
     Always path3d.png, states.png and inputs.png; for sliding-mode results also slack.png and
-    ground_effect.png. The scenario's `figures` key may ask for the FL set ("fl") only.
+    ground_effect.png. The scenario's `figures` key may ask for the FL set ("fl") only. A figure
+    of this set left in `directory` by an earlier run and not redrawn now is removed.
     """
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FIGURES:
+        (d / f"{name}.png").unlink(missing_ok=True)
     builders = [("path3d", path_3d), ("states", states), ("inputs", inputs)]
     want = getattr(result.scenario, "figures", "auto")
     if _is_sliding_mode(result) and want != "fl":

@@ -179,10 +179,13 @@ class Result:
                 lambda f: f.write(json.dumps(self.summary(), indent=2).encode()))
         _atomic(d / "scenario.json",
                 lambda f: f.write(self.scenario.model_dump_json(indent=2).encode()))
-        if figures:
-            from quadctl.plotting.figures import run_figures
+        from quadctl.plotting.figures import RUN_FIGURES, run_figures
 
+        if figures:
             run_figures(self, d)
+        else:   # figures of an earlier run in this directory would not match this one
+            for name in RUN_FIGURES:
+                (d / f"{name}.png").unlink(missing_ok=True)
         return d
 
 

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+import quadctl
 from quadctl.plant import (
     PlantParams,
     f,
@@ -293,3 +294,36 @@ def test_design_model_agrees_with_plant_to_second_order():
         if errs[-1] > 0:
             # Halving the angles divides the mismatch by 8 (third order).
             np.testing.assert_allclose(errs[:-1] / errs[1:], 8.0, rtol=0.02)
+
+
+# --- rotor force limits through the mixer (eq. 4) ---------------------------------------------
+
+
+def test_rotor_force_limits_clip_each_mixer_force_and_nothing_else():
+    from quadctl.plant.model import limit_rotor_forces
+
+    plant = PlantParams(rotor_force_limits=(0.0, 10.0))
+    p = plant.to_array()
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        u = rng.normal(0.0, [8.0, 5.0, 5.0, 0.2])
+        F = inputs_to_forces(u, plant)
+        v = u.copy()
+        limit_rotor_forces(v, p)
+        np.testing.assert_allclose(inputs_to_forces(v, plant), np.clip(F, 0.0, 10.0),
+                                   rtol=0, atol=1e-9)
+        if np.all((F > 0.0) & (F < 10.0)):
+            np.testing.assert_allclose(v, u, rtol=0, atol=1e-12)
+    v = np.array([9.81, 300.0, -300.0, 40.0])      # unlimited by default: untouched, bit for bit
+    w = v.copy()
+    limit_rotor_forces(w, PlantParams().to_array())
+    assert np.array_equal(v, w)
+
+
+def test_a_run_with_rotor_limits_applies_only_realisable_forces():
+    sc = quadctl.load_scenario("paper-fl", {"sim.duration": 3.0,
+                                            "plant.rotor_force_limits": [0.0, 12.0]})
+    r = quadctl.simulate(sc)
+    F = np.column_stack([r.derived[f"F{i}"] for i in range(1, 5)])
+    assert F.min() >= -1e-9 and F.max() <= 12.0 + 1e-9
+    assert np.isclose(F, 12.0, atol=1e-9).any()      # the limit was reached, so it was tested

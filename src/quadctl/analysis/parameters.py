@@ -16,6 +16,8 @@ PARAMETER_SOURCES = {
     "plant.rho": ("m", "SPEC default: not in the paper; only maps u to rotor forces (4)"),
     "plant.ground_effect": ("-", "scenario: eq. (3) on or off"),
     "plant.disturbance": ("m/s^2", "not in the paper: constant disturbance, zero by default"),
+    "plant.rotor_force_limits": ("N", "SPEC 1: per-rotor thrust limited through the mixer; "
+                                      "unlimited by default"),
     "model.mass": ("kg", "controller's nominal model; = plant by default"),
     "model.J1": ("N s^2/rad", "controller's nominal model; = plant by default"),
     "model.J2": ("N s^2/rad", "controller's nominal model; = plant by default"),

@@ -13,7 +13,8 @@ import numpy as np
 from quadctl._jit import hot
 
 from quadctl.plant.params import (
-    PP_A, PP_DX, PP_DY, PP_DZ, PP_G, PP_GE, PP_L, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0, PP_ZCG,
+    PP_A, PP_ALLOC, PP_DX, PP_DY, PP_DZ, PP_FMAX, PP_FMIN, PP_G, PP_GE, PP_L, PP_MIX, PP_S1,
+    PP_S2, PP_S3, PP_S4, PP_Z0, PP_ZCG,
 )
 
 N_STATE = 12
@@ -66,6 +67,29 @@ def vector_field(t, x, u, p, xdot):
     d = derivative(t, x, u, p)
     for i in range(N_STATE):
         xdot[i] = d[i]
+
+
+@hot
+def _clipped_force(p, i, u):
+    """Rotor force F_i = (MIX u)_i of the mixer, clipped to the rotor's range."""
+    F = (p[PP_MIX + 4 * i] * u[0] + p[PP_MIX + 4 * i + 1] * u[1]
+         + p[PP_MIX + 4 * i + 2] * u[2] + p[PP_MIX + 4 * i + 3] * u[3])
+    return min(max(F, p[PP_FMIN]), p[PP_FMAX])
+
+
+@hot
+def limit_rotor_forces(u, p):
+    """Replace u by what the rotors produce when each force of the mixer is clipped to
+    [p[PP_FMIN], p[PP_FMAX]]: u <- ALLOC clip(MIX u), eq. (4). Does nothing when unlimited."""
+    if p[PP_FMIN] == -np.inf and p[PP_FMAX] == np.inf:
+        return
+    F0 = _clipped_force(p, 0, u)
+    F1 = _clipped_force(p, 1, u)
+    F2 = _clipped_force(p, 2, u)
+    F3 = _clipped_force(p, 3, u)
+    for i in range(4):
+        a = PP_ALLOC + 4 * i
+        u[i] = p[a] * F0 + p[a + 1] * F1 + p[a + 2] * F2 + p[a + 3] * F3
 
 
 def f(t, x, u, p):

@@ -6,10 +6,11 @@ default settled in ``SPEC.md`` section 1 where the paper is silent.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from quadctl._params import Params
 
@@ -30,7 +31,11 @@ PP_S4 = 9
 PP_DX = 10        # constant disturbance accelerations [m/s^2] on x, y, z (not in the paper)
 PP_DY = 11
 PP_DZ = 12
-N_PLANT_PARAMS = 13
+PP_FMIN = 13      # per-rotor force limits [N] (-inf, inf: unlimited)
+PP_FMAX = 14
+PP_MIX = 15       # mixer F = MIX u of the controller's model, row-major 4x4: p[15:31]
+PP_ALLOC = 31     # allocation u = ALLOC F, eq. (4), row-major 4x4: p[31:47]
+N_PLANT_PARAMS = 47
 
 
 class PlantParams(Params):
@@ -61,6 +66,11 @@ class PlantParams(Params):
     disturbance : tuple of 3 floats
         Constant disturbance accelerations added to (5)-(7) [m/s^2]; not in the paper
         (default zero). A known constant lets tests check the adaptation laws (33)-(34).
+    rotor_force_limits : tuple of 2 floats
+        Range of each rotor's force F_i [N]; default unlimited. When set, the commanded u is
+        mapped to rotor forces by the mixer (inverse of eq. (4), with the controller's nominal
+        mass and inertia), each force is clipped, and the clipped forces are applied: the
+        logged u is then the input the rotors really produce.
     """
 
     mass: Positive = 2.5
@@ -75,6 +85,15 @@ class PlantParams(Params):
     rho: Positive = 0.05
     ground_effect: bool = False
     disturbance: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotor_force_limits: tuple[float, float] = (-math.inf, math.inf)
+
+    @model_validator(mode="after")
+    def _ordered_limits(self):
+        lo, hi = self.rotor_force_limits
+        if not lo < hi:
+            raise ValueError(f"rotor_force_limits = ({lo}, {hi}): the lower limit must be below "
+                             "the upper")
+        return self
 
     def to_array(self, model: ModelParams | None = None) -> np.ndarray:
         """Flat vector for the compiled plant; `model` is what the controller believes."""
@@ -87,6 +106,13 @@ class PlantParams(Params):
         p[PP_GE] = 1.0 if self.ground_effect else 0.0
         p[PP_S1:PP_S4 + 1] = input_scales(self, model or ModelParams.from_plant(self))
         p[PP_DX:PP_DZ + 1] = self.disturbance
+        from quadctl.plant.mixer import allocation_matrix
+
+        nominal = self.model_copy(update=(model or ModelParams.from_plant(self)).model_dump())
+        alloc = allocation_matrix(nominal)
+        p[PP_FMIN], p[PP_FMAX] = self.rotor_force_limits
+        p[PP_MIX:PP_MIX + 16] = np.linalg.inv(alloc).ravel()
+        p[PP_ALLOC:PP_ALLOC + 16] = alloc.ravel()
         return p
 
 

@@ -1,9 +1,10 @@
 """The compiled fixed-step engine (SPEC section 7).
 
 Data flow per control step k (t = k T): termination check on the true state -> reference(t) ->
-sensor(x, noise[k]) -> controller step -> record row k -> n_sub classic RK4 steps of the plant with
-the input held (zero-order hold). Everything here is plain scalar numba code over flat float64
-arrays, free of Python objects, so the single run and the batch kernel share it.
+sensor(x, noise[k]) -> controller step -> rotor force limits (if any) -> record row k -> n_sub
+classic RK4 steps of the plant with the input held (zero-order hold). Everything here is plain
+scalar numba code over flat float64 arrays, free of Python objects, so the single run and the
+batch kernel share it.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from quadctl._jit import ERROR_MODEL, hot
 from quadctl.control.feedback_linearization import fl_step
 from quadctl.control.params import KIND_FL
 from quadctl.control.sliding_mode import smc_step
-from quadctl.plant.model import derivative, ground_effect
+from quadctl.plant.model import derivative, ground_effect, limit_rotor_forces
 from quadctl.plant.params import PP_A, PP_G, PP_GE, PP_Z0, PP_ZCG
 from quadctl.reference.smoothstep import N_REF, reference_at
 from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE, measure, sensor_init
@@ -167,6 +168,7 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
             break
         measure(x, noise[k], sensor_p, s_sens, y, k == 0)
         controller_step(ctrl_kind, ctrl_p, ctrl_s, t, y, r, u, internals, work)
+        limit_rotor_forces(u, plant_p)
         if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
                 and math.isfinite(u[3])):
             status = STATUS_NONFINITE_INPUT

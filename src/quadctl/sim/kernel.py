@@ -20,7 +20,7 @@ from quadctl.control.feedback_linearization import fl_step
 from quadctl.control.params import KIND_FL
 from quadctl.control.sliding_mode import smc_step
 from quadctl.plant.model import derivative, ground_effect, limit_rotor_forces
-from quadctl.plant.params import PP_A, PP_G, PP_GE, PP_Z0, PP_ZCG
+from quadctl.plant.params import PP_A, PP_FMAX, PP_FMIN, PP_G, PP_GE, PP_Z0, PP_ZCG
 from quadctl.reference.smoothstep import N_REF, reference_at
 from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE, measure, sensor_init
 
@@ -140,6 +140,7 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
     metrics[M_MAX_TILT_5] = -1.0
     g = plant_p[PP_G]
     ge_on = plant_p[PP_GE] != 0.0
+    rotor_limits = plant_p[PP_FMIN] > -np.inf or plant_p[PP_FMAX] < np.inf
     t_total = n_ctrl * Tc
     half_pi = 0.5 * math.pi
     status = STATUS_COMPLETED
@@ -168,7 +169,8 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
             break
         measure(x, noise[k], sensor_p, s_sens, y, k == 0)
         controller_step(ctrl_kind, ctrl_p, ctrl_s, t, y, r, u, internals, work)
-        limit_rotor_forces(u, plant_p)
+        if rotor_limits:
+            limit_rotor_forces(u, plant_p)
         if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
                 and math.isfinite(u[3])):
             status = STATUS_NONFINITE_INPUT

@@ -273,17 +273,9 @@ def _document(study, claims, figures, metrics, elapsed, command) -> list:
                                                                      METRIC_COLUMNS]
                  for r in metrics]))
     doc.append(("h2", "Control-rate study (ASMC, ground effect and noise)"))
-    doc.append(("table", ["rate", "completed", "final error [m]", "max tilt >5 s [deg]",
-                          "rms(u1 - g)"],
-                [[r["label"], f"{r['completed']}/{r['runs']}", fmt(r["final_position_error_m"]),
-                  fmt(r["max_tilt_deg_after_5s"]), fmt(r["u1_rms_minus_g"])]
-                 for r in study.rate_study]))
+    doc.append(_study_table("rate", study.rate_study))
     doc.append(("h2", "Rate filters tried at 100 Hz"))
-    doc.append(("table", ["rate estimate", "completed", "final error [m]", "max tilt >5 s [deg]",
-                          "rms(u1 - g)"],
-                [[r["label"], f"{r['completed']}/{r['runs']}", fmt(r["final_position_error_m"]),
-                  fmt(r["max_tilt_deg_after_5s"]), fmt(r["u1_rms_minus_g"])]
-                 for r in study.filter_study]))
+    doc.append(_study_table("rate estimate", study.filter_study))
     doc.append(("h2", "Parameters"))
     doc.append(("p", "Every parameter of the reference scenario paper-asmc-noise (ASMC) and the "
                      "FL controller's of paper-fl; other scenarios differ as listed below."))
@@ -298,6 +290,14 @@ def _document(study, claims, figures, metrics, elapsed, command) -> list:
     doc.append(("h2", "Errata of the paper fixed here"))
     doc.append(("table", ["equation", "as printed", "correct"], [list(e) for e in ERRATA]))
     return doc
+
+
+def _study_table(first: str, rows) -> tuple:
+    """A table of a study's rows (label, completed/runs, mean metrics over seeds)."""
+    return ("table", [first, "completed", "final error [m]", "max tilt >5 s [deg]",
+                      "rms(u1 - g)"],
+            [[r["label"], f"{r['completed']}/{r['runs']}", fmt(r["final_position_error_m"]),
+              fmt(r["max_tilt_deg_after_5s"]), fmt(r["u1_rms_minus_g"])] for r in rows])
 
 
 def _differences(sc) -> str:

@@ -34,19 +34,25 @@ _C = (126.0, -420.0, 540.0, -315.0, 70.0)   # coefficients of tau^5 .. tau^9
 
 @hot
 def smoothstep(tau, k):
-    """k-th derivative (k = 0..4) with respect to tau of the 9th-order smoothstep."""
+    """k-th derivative (k = 0..4) with respect to tau of the 9th-order smoothstep.
+
+    s^(k)(tau) = tau^(5-k) p_k(tau), with p_k evaluated by Horner's scheme (no pow calls).
+    """
     if tau <= 0.0:
         return 0.0
     if tau >= 1.0:
         return 1.0 if k == 0 else 0.0
-    out = 0.0
-    for i in range(5):
+    poly = 0.0
+    for i in range(4, -1, -1):          # coefficient of tau^(i + 5 - k) after k derivatives
         n = 5 + i
         coef = _C[i]
         for j in range(k):
             coef *= n - j
-        out += coef * tau ** (n - k)
-    return out
+        poly = poly * tau + coef
+    lead = 1.0
+    for _ in range(5 - k):
+        lead *= tau
+    return lead * poly
 
 
 @hot

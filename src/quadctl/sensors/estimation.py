@@ -86,7 +86,10 @@ def draw_noise(rng: np.random.Generator, n_samples: int, sensor: SensorParams) -
     """Measurement noise E of eq. (40) for every control step: (n_samples, 6), seeded by `rng`."""
     if not sensor.noisy:
         return np.zeros((n_samples, 6))
-    return rng.standard_normal((n_samples, 6)) * sensor.sigmas()
+    noise = np.empty((n_samples, 6))
+    rng.standard_normal(out=noise)      # in place: one array, one pass less (same values)
+    noise *= sensor.sigmas()
+    return noise
 
 
 @hot

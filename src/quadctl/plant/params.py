@@ -95,6 +95,11 @@ class PlantParams(Params):
                              "the upper")
         return self
 
+    def nominal(self, model: ModelParams | None = None) -> PlantParams:
+        """This vehicle as the controller's `model` describes it (its mass, inertia, l, g),
+        keeping rho and the rest: the vehicle whose mixer turns u into rotor forces."""
+        return self.model_copy(update=(model or ModelParams.from_plant(self)).model_dump())
+
     def to_array(self, model: ModelParams | None = None) -> np.ndarray:
         """Flat vector for the compiled plant; `model` is what the controller believes."""
         p = np.zeros(N_PLANT_PARAMS)
@@ -108,8 +113,7 @@ class PlantParams(Params):
         p[PP_DX:PP_DZ + 1] = self.disturbance
         from quadctl.plant.mixer import allocation_matrix
 
-        nominal = self.model_copy(update=(model or ModelParams.from_plant(self)).model_dump())
-        alloc = allocation_matrix(nominal)
+        alloc = allocation_matrix(self.nominal(model))
         p[PP_FMIN], p[PP_FMAX] = self.rotor_force_limits
         p[PP_MIX:PP_MIX + 16] = np.linalg.inv(alloc).ravel()
         p[PP_ALLOC:PP_ALLOC + 16] = alloc.ravel()

@@ -100,7 +100,7 @@ class Result:
             else np.zeros_like(z)
         out = {"g_r": gr}
         # The rotors realise u through the controller's nominal model (mass, inertia).
-        F = inputs_to_forces(self.u, p.model_copy(update=self.scenario.model.model_dump()))
+        F = inputs_to_forces(self.u, p.nominal(self.scenario.model))
         for i, name in enumerate(FORCE_COLUMNS):
             out[name] = F[:, i]
         if "r1" in self.internal_names:

@@ -15,15 +15,19 @@ import numpy as np
 from numba import njit
 
 import quadctl
+from quadctl._jit import borrow
 from quadctl.plant.model import vector_field
 from quadctl.reference.smoothstep import N_REF, reference_at
-from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE, measure, sensor_init
+from quadctl.sensors.estimation import (
+    N_MEAS, N_SENSOR_STATE, draw_sample, measure, sensor_init,
+)
 from quadctl.sim import engine, kernel
 from quadctl.sim.kernel import WORK_SIZE, controller_step, rk4_step
 
 
 @njit(cache=True)
 def _time_reference(n, wp, kn, psi_d, r):
+    wp, kn, r = borrow(wp), borrow(kn), borrow(r)
     acc = 0.0
     for k in range(n):
         reference_at((k % 45000) * 1e-3, wp, kn, psi_d, r)
@@ -33,6 +37,7 @@ def _time_reference(n, wp, kn, psi_d, r):
 
 @njit(cache=True)
 def _time_vector_field(n, x, u, p, xdot):
+    x, u, p, xdot = borrow(x), borrow(u), borrow(p), borrow(xdot)
     acc = 0.0
     for k in range(n):
         # Change all three angles, so that no sine or cosine is hoisted out of the loop.
@@ -46,6 +51,7 @@ def _time_vector_field(n, x, u, p, xdot):
 
 @njit(cache=True)
 def _time_rk4(n, x, u, p, dt):
+    u, p = borrow(u), borrow(p)
     x0 = kernel._as_state(x)
     xs = x0
     for k in range(n):
@@ -57,20 +63,34 @@ def _time_rk4(n, x, u, p, dt):
 
 @njit(cache=True)
 def _time_measure(n, x, noise, sp, s, y):
+    x, noise, sp, s, y = borrow(x), borrow(noise), borrow(sp), borrow(s), borrow(y)
     acc = 0.0
     for k in range(n):
-        measure(x, noise[k % noise.shape[0]], sp, s, y, k == 0)
+        measure(x, noise, sp, s, y, k == 0)
         acc += y[6]
     return acc
 
 
 @njit(cache=True)
-def _time_controller(n, kind, cp, cs0, y, r, u, internals, work):
+def _time_draw(n, rng, sp, e):
+    rng, sp, e = borrow(rng), borrow(sp), borrow(e)
     acc = 0.0
-    cs = cs0.copy()
+    for k in range(n):
+        draw_sample(rng, sp, e)
+        acc += e[0]
+    return acc
+
+
+@njit(cache=True)
+def _time_controller(n, kind, cp, cs0, y, r, u, internals, work):
+    cp, cs0, y, r, u = borrow(cp), borrow(cs0), borrow(y), borrow(r), borrow(u)
+    internals, work = borrow(internals), borrow(work)
+    acc = 0.0
+    cs = borrow(cs0.copy())
     for k in range(n):
         if k % 1000 == 0:
-            cs[:] = cs0
+            for i in range(cs.shape[0]):
+                cs[i] = cs0[i]
         controller_step(kind, cp, cs, k * 1e-3, y, r, u, internals, work)
         acc += u[0]
     return acc
@@ -103,7 +123,7 @@ def profile(name: str = "paper-asmc-noise", n: int = 200_000) -> dict:
     work = np.zeros(WORK_SIZE)
     out = {
         "reference_at": _per_call(_time_reference, n, ki.waypoints, ki.knots, ki.psi_d, r),
-        "measure": _per_call(_time_measure, n, x.copy(), noise, ki.sensor_p, s, y),
+        "measure": _per_call(_time_measure, n, x.copy(), noise[0].copy(), ki.sensor_p, s, y),
         "controller_step": _per_call(_time_controller, n, ki.ctrl_kind, ki.ctrl_p, ki.ctrl_s0,
                                      y, r, u, internals, work),
         "vector_field": _per_call(_time_vector_field, n, x.copy(), u, ki.plant_p, np.empty(12)),
@@ -111,13 +131,12 @@ def profile(name: str = "paper-asmc-noise", n: int = 200_000) -> dict:
     }
     # The whole loop, per control step, without recording.
     nrows = ki.n_ctrl + 1
-    full_noise = engine.run_noise(sc, 0, nrows)
     empty = np.zeros((0, 0))
 
     def once():
         m = np.zeros(kernel.N_METRICS)
         kernel.run_mission(ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p,
-                           full_noise, ki.ctrl_kind, ki.ctrl_p, ki.ctrl_s0.copy(), ki.n_int,
+                           np.random.default_rng(0), ki.ctrl_kind, ki.ctrl_p, ki.ctrl_s0.copy(), ki.n_int,
                            ki.gr_index, ki.dt, ki.n_sub, ki.n_ctrl, ki.pos_limit, ki.tilt_from,
                            ki.tail, False, empty, empty, empty, empty, empty, m, np.zeros(12),
                            np.zeros(4), np.zeros(max(ki.n_int, 1)))
@@ -129,13 +148,9 @@ def profile(name: str = "paper-asmc-noise", n: int = 200_000) -> dict:
         once()
         best = min(best, time.perf_counter() - t0)
     out["run_mission, per control step"] = best / nrows * 1e9
-    # The noise every noisy run draws first (numpy, outside the compiled loop), per step.
-    best = np.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        engine.run_noise(sc, 1, nrows)
-        best = min(best, time.perf_counter() - t0)
-    out["noise draw (numpy, before the loop), per step"] = best / nrows * 1e9
+    # The noise draw inside the loop (six normals from the run's Generator), per control step.
+    out["draw_sample (6 normals)"] = _per_call(_time_draw, n, np.random.default_rng(1),
+                                               ki.sensor_p, np.zeros(6))
     return out
 
 

@@ -1,6 +1,6 @@
 """The batched kernel (quadctl.sim.batch): every run of a batch is the run `simulate` makes with
-the same scenario and seed, bit for bit, whatever the batch size, order, grouping, sub-batch size,
-or compiled flavour (parallel prange, serial GIL-free); diverged runs do not disturb the others."""
+the same scenario and seed, bit for bit, whatever the batch size, order, number of threads, or
+mix of scenarios; diverged runs do not disturb the others."""
 
 from __future__ import annotations
 
@@ -51,14 +51,14 @@ def test_diverging_run_is_reported_like_simulate():
         assert_run_equals_simulate(b, i, sc, i)
 
 
-def test_many_runs_order_and_sub_batches_do_not_matter():
+def test_many_runs_order_and_threads_do_not_matter():
     sc = quadctl.load_scenario("paper-asmc-noise", SHORT)
     seeds = [11, 3, 8, 0, 5]
     ref = run_batch(sc, seeds)
     for i, s in enumerate(seeds[:2]):
         assert_run_equals_simulate(ref, i, sc, s)
-    rev = run_batch(sc, seeds[::-1], sub_batch=2)
-    ser = run_batch(sc, seeds, parallel=False, sub_batch=1)
+    rev = run_batch(sc, seeds[::-1], threads=3)
+    ser = run_batch(sc, seeds, parallel=False)
     for i in range(len(seeds)):
         j = len(seeds) - 1 - i
         assert np.array_equal(ref.kernel_metrics[i], rev.kernel_metrics[j])
@@ -69,8 +69,8 @@ def test_many_runs_order_and_sub_batches_do_not_matter():
 
 
 def test_per_run_scenarios_and_mixed_controllers():
-    """Runs with different vehicles, durations and controller kinds share one call; each is the
-    single run of its own scenario (kinds are grouped into separate kernel calls)."""
+    """Runs with different vehicles, durations and controller kinds share one batch; each is the
+    single run of its own scenario."""
     scs = [
         quadctl.load_scenario("paper-asmc-noise", {"sim.duration": 1.5, "plant.mass": 2.2}),
         quadctl.load_scenario("paper-fl", {"sim.duration": 1.0}),
@@ -101,4 +101,6 @@ def test_bad_arguments():
         run_batch([sc, sc], [1, 2, 3])
     with pytest.raises(ValueError, match="non-negative"):
         run_batch(sc, [-1])
+    with pytest.raises(ValueError, match="threads = 0"):
+        run_batch(sc, [1], threads=0)
     assert len(run_batch(sc, [])) == 0

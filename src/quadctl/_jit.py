@@ -18,7 +18,9 @@ import os
 from pathlib import Path
 
 import numba
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 
 def _source_digest() -> str:
@@ -49,3 +51,27 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 # from every division (-15 % per step, bit-identical results).
 ERROR_MODEL = "numpy"
 hot = njit(cache=True, inline="always", error_model=ERROR_MODEL)
+
+
+@intrinsic
+def borrow(typingctx, obj):
+    """A view of the array (or numpy Generator) `obj` that numba's runtime does not count.
+
+    Numba reference-counts every array variable with atomic increments and decrements. Inside
+    the simulation loop, each array handed to an inlined kernel is counted on entry and exit,
+    ~20 atomic operations per step that its pruning pass cannot remove across branches and
+    loops: 40 % of the step time on the profile, and contention between threads whose runs share
+    parameter arrays. The view returned here has a null meminfo, so those operations reduce to a
+    null test. It is only valid while `obj` itself is alive: call it on arguments of the function
+    that uses the view (the caller holds them), never on a temporary.
+    """
+    if not isinstance(obj, (types.Array, types.NumPyRandomGeneratorType)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        view = cgutils.create_struct_proxy(sig.return_type)(context, builder, value=args[0])
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        return view._getvalue()
+
+    return obj(obj), codegen

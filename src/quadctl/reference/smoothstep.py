@@ -32,23 +32,36 @@ N_REF = 18
 _C = (126.0, -420.0, 540.0, -315.0, 70.0)   # coefficients of tau^5 .. tau^9
 
 
+def _derivative_coefficients() -> np.ndarray:
+    """Row k: the coefficients of tau^(5-k) .. tau^(9-k) in s^(k), i.e. C_i (5+i)!/(5+i-k)!.
+    The products are small integers, exact in float64."""
+    out = np.empty((5, 5))
+    for k in range(5):
+        for i in range(5):
+            coef = _C[i]
+            for j in range(k):
+                coef *= 5 + i - j
+            out[k, i] = coef
+    return out
+
+
+_DC = _derivative_coefficients()
+
+
 @hot
 def smoothstep(tau, k):
     """k-th derivative (k = 0..4) with respect to tau of the 9th-order smoothstep.
 
-    s^(k)(tau) = tau^(5-k) p_k(tau), with p_k evaluated by Horner's scheme (no pow calls).
+    s^(k)(tau) = tau^(5-k) p_k(tau), with p_k evaluated by Horner's scheme (no pow calls) on the
+    precomputed coefficients `_DC`.
     """
     if tau <= 0.0:
         return 0.0
     if tau >= 1.0:
         return 1.0 if k == 0 else 0.0
     poly = 0.0
-    for i in range(4, -1, -1):          # coefficient of tau^(i + 5 - k) after k derivatives
-        n = 5 + i
-        coef = _C[i]
-        for j in range(k):
-            coef *= n - j
-        poly = poly * tau + coef
+    for i in range(4, -1, -1):
+        poly = poly * tau + _DC[k, i]
     lead = 1.0
     for _ in range(5 - k):
         lead *= tau

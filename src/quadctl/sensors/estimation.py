@@ -4,8 +4,10 @@ The six configuration outputs q = [x, y, z, phi, theta, psi] are measured with a
 (eqs. (40)-(41)); their rates are either taken from the true state (a perfect sensor), or
 estimated from the noisy measurements by a Tustin-discretised dirty derivative s/(tau_v s + 1)
 followed by a saturation (the paper's "first order filter and saturation"), or by a raw backward
-difference. The noise itself is drawn before the run (`draw_noise`) so that results do not depend
-on how the loop is compiled or batched.
+difference. The noise is drawn inside the compiled loop from the run's own
+`numpy.random.Generator` (`draw_sample`, one control step at a time): numba's Generator methods
+use numpy's algorithms, so the stream is bit for bit the one `draw_noise` draws in bulk, and a
+run's noise depends on its seed alone, not on how the loop is compiled or batched.
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ SP_A = 1           # Tustin coefficient on the input difference: 2 / (2 tau_v + 
 SP_B = 2           # Tustin coefficient on the previous output: (2 tau_v - T) / (2 tau_v + T)
 SP_VMAX = 3        # saturation of estimated linear velocities [m/s]
 SP_WMAX = 4        # saturation of estimated angular rates [rad/s]
-N_SENSOR_PARAMS = 5
+SP_NOISY = 5       # 1.0 when any standard deviation is positive (noise is drawn), else 0.0
+SP_SIGMA = 6       # standard deviations of E for x, y, z, phi, theta, psi: p[6:12]
+N_SENSOR_PARAMS = 12
 N_SENSOR_STATE = 12   # previous measurement (6) and previous rate estimate (6)
 N_MEAS = 12           # [q_m (6), qdot_m (6)]
 
@@ -76,6 +80,8 @@ class SensorParams(Params):
             p[SP_B] = (2.0 * self.tau_v - T) / (2.0 * self.tau_v + T)
         p[SP_VMAX] = self.velocity_limit
         p[SP_WMAX] = self.rate_limit
+        p[SP_NOISY] = 1.0 if self.noisy else 0.0
+        p[SP_SIGMA:SP_SIGMA + 6] = self.sigmas()
         return p
 
     def sigmas(self) -> np.ndarray:
@@ -83,13 +89,27 @@ class SensorParams(Params):
 
 
 def draw_noise(rng: np.random.Generator, n_samples: int, sensor: SensorParams) -> np.ndarray:
-    """Measurement noise E of eq. (40) for every control step: (n_samples, 6), seeded by `rng`."""
+    """Measurement noise E of eq. (40) for every control step: (n_samples, 6), seeded by `rng`.
+
+    The bulk form of what the compiled loop draws step by step with `draw_sample`: row k is the
+    noise of control step k of a run whose Generator is `rng` (a tested equality).
+    """
     if not sensor.noisy:
         return np.zeros((n_samples, 6))
     noise = np.empty((n_samples, 6))
     rng.standard_normal(out=noise)      # in place: one array, one pass less (same values)
     noise *= sensor.sigmas()
     return noise
+
+
+@hot
+def draw_sample(rng, p, e):
+    """The noise E of one control step into e (6): six standard normals from the Generator `rng`
+    in channel order, each times its standard deviation; nothing is drawn (e untouched, zero)
+    when the sensor is noise-free. Row by row, this is the stream of `draw_noise`."""
+    if p[SP_NOISY] != 0.0:
+        for i in range(6):
+            e[i] = rng.standard_normal() * p[SP_SIGMA + i]
 
 
 @hot

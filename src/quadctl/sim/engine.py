@@ -65,7 +65,8 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
 
 
 def run_noise(scenario: Scenario, seed: int, n_rows: int) -> np.ndarray:
-    """The run's measurement noise, drawn up front from a Generator seeded by `seed`."""
+    """The measurement noise of the first `n_rows` control steps of the run with this seed: what
+    the compiled loop draws step by step from ``default_rng(seed)``, drawn here in bulk."""
     return draw_noise(np.random.default_rng(seed), n_rows, scenario.sensor)
 
 
@@ -95,7 +96,6 @@ def simulate(scenario: Scenario | str, seed: int | None = None, **overrides) -> 
         raise ValueError(f"seed = {seed}: must be a non-negative integer")
     ki = kernel_inputs(scenario)
     n = ki.n_ctrl + 1
-    noise = run_noise(scenario, seed, n)
     out_x = np.empty((n, 12))
     out_ref = np.empty((n, N_REF))
     out_meas = np.empty((n, N_MEAS))
@@ -106,8 +106,9 @@ def simulate(scenario: Scenario | str, seed: int | None = None, **overrides) -> 
     final_u = np.full(4, np.nan)
     final_int = np.full(max(ki.n_int, 1), np.nan)
     cs = ki.ctrl_s0.copy()
+    rng = np.random.default_rng(seed)
     status, rows = kernel.run_mission(
-        ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p, noise, ki.ctrl_kind,
+        ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p, rng, ki.ctrl_kind,
         ki.ctrl_p, cs, ki.n_int, ki.gr_index, ki.dt, ki.n_sub, ki.n_ctrl, ki.pos_limit,
         ki.tilt_from, ki.tail, True, out_x, out_ref, out_meas, out_u, out_int, metrics,
         final_x, final_u, final_int)

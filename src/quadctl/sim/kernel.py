@@ -1,7 +1,7 @@
 """The compiled fixed-step engine (SPEC section 7).
 
 Data flow per control step k (t = k T): termination check on the true state -> reference(t) ->
-sensor(x, noise[k]) -> controller step -> rotor force limits (if any) -> record row k -> n_sub
+noise E_k drawn from the run's Generator -> sensor(x, E_k) -> controller step -> rotor force limits (if any) -> record row k -> n_sub
 classic RK4 steps of the plant with the input held (zero-order hold). Everything here is plain
 scalar numba code over flat float64 arrays, free of Python objects, so the single run and the
 batch kernel share it.
@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from quadctl._jit import ERROR_MODEL, hot
+from quadctl._jit import ERROR_MODEL, borrow, hot
 
 from quadctl.control.feedback_linearization import fl_step
 from quadctl.control.params import KIND_FL
@@ -22,7 +22,7 @@ from quadctl.control.sliding_mode import smc_step
 from quadctl.plant.model import derivative, ground_effect, limit_rotor_forces
 from quadctl.plant.params import PP_A, PP_FMAX, PP_FMIN, PP_G, PP_GE, PP_Z0, PP_ZCG
 from quadctl.reference.smoothstep import N_REF, reference_at
-from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE, measure, sensor_init
+from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE, draw_sample, measure, sensor_init
 
 STATUS_COMPLETED = 0
 STATUS_NONFINITE_STATE = 1
@@ -114,8 +114,8 @@ def _as_state(a):
     return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11])
 
 
-@njit(cache=True, error_model=ERROR_MODEL)
-def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind, ctrl_p, ctrl_s,
+@njit(cache=True, nogil=True, error_model=ERROR_MODEL)
+def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, ctrl_kind, ctrl_p, ctrl_s,
                 n_int, gr_index, dt, n_sub, n_ctrl, pos_limit, tilt_from, tail, record,
                 out_x, out_ref, out_meas, out_u, out_int, metrics, final_x, final_u, final_int):
     """Simulate one mission; returns (status, rows written).
@@ -123,21 +123,76 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
     `ctrl_s` is the controller's initial state and is advanced in place. When `record` is set,
     row k of out_* receives the true state, reference, measurement, applied input and controller
     internals at t = k T (out_* have n_ctrl + 1 rows). `metrics` (N_METRICS) is always filled.
+    `rng` is the run's numpy Generator; the measurement noise is drawn from it as the loop goes
+    (six normals per control step, none when the sensor is noise-free). The GIL is released, so
+    that threads can run missions side by side (`quadctl.sim.batch`).
     """
+    # The loop writes its per-step accumulators into arrays of its own, copied out at the end:
+    # rows of a caller's (n_runs, k) array written every step by different threads would share
+    # cache lines (false sharing).
+    m = metrics.copy()
+    fx = final_x.copy()
+    fu = final_u.copy()
+    fi = final_int.copy()
+    status, rows = _mission(
+        x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, ctrl_kind, ctrl_p, ctrl_s, n_int,
+        gr_index, dt, n_sub, n_ctrl, pos_limit, tilt_from, tail, record, out_x, out_ref,
+        out_meas, out_u, out_int, m, fx, fu, fi, np.zeros(N_REF), np.zeros(N_MEAS),
+        np.zeros(N_SENSOR_STATE), np.zeros(4), np.zeros(6), np.zeros(max(n_int, 1)),
+        np.zeros(WORK_SIZE))
+    metrics[:] = m
+    final_x[:] = fx
+    final_u[:] = fu
+    final_int[:] = fi
+    return status, rows
+
+
+@njit(cache=True, nogil=True, error_model=ERROR_MODEL)
+def _mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, ctrl_kind, ctrl_p, ctrl_s,
+             n_int, gr_index, dt, n_sub, n_ctrl, pos_limit, tilt_from, tail, record,
+             out_x, out_ref, out_meas, out_u, out_int, metrics, final_x, final_u, final_int,
+             r, y, s_sens, u, e, internals, work):
+    """The loop of `run_mission`, with its scratch arrays (reference r, measurement y, sensor
+    state, input u, noise e, controller internals and work) passed in by it.
+
+    Every array is first replaced by an uncounted view (`quadctl._jit.borrow`): the caller holds
+    the arrays for the whole call, and the loop then pays no atomic reference counting for the
+    arrays it hands to the inlined plant, sensor and controller kernels.
+    """
+    x0 = borrow(x0)
+    plant_p = borrow(plant_p)
+    waypoints = borrow(waypoints)
+    knots = borrow(knots)
+    sensor_p = borrow(sensor_p)
+    rng = borrow(rng)
+    ctrl_p = borrow(ctrl_p)
+    ctrl_s = borrow(ctrl_s)
+    out_x = borrow(out_x)
+    out_ref = borrow(out_ref)
+    out_meas = borrow(out_meas)
+    out_u = borrow(out_u)
+    out_int = borrow(out_int)
+    metrics = borrow(metrics)
+    final_x = borrow(final_x)
+    final_u = borrow(final_u)
+    final_int = borrow(final_int)
+    r = borrow(r)
+    y = borrow(y)
+    s_sens = borrow(s_sens)
+    u = borrow(u)
+    e = borrow(e)
+    internals = borrow(internals)
+    work = borrow(work)
     Tc = n_sub * dt
     x = _as_state(x0)
-    r = np.zeros(N_REF)
-    y = np.zeros(N_MEAS)
-    s_sens = np.zeros(N_SENSOR_STATE)
-    u = np.zeros(4)
-    internals = np.zeros(max(n_int, 1))
-    work = np.zeros(WORK_SIZE)
     sensor_init(x0, s_sens)
-    for i in range(N_METRICS):
-        metrics[i] = 0.0
-    metrics[M_MIN_Z] = np.inf
-    metrics[M_T_ENTER] = -1.0
-    metrics[M_MAX_TILT_5] = -1.0
+    # The online metrics live in local variables (registers) and go to `metrics` at the end.
+    sse_x = sse_y = sse_z = n_rows = ss_u1g = tv_u2 = tv_u3 = 0.0
+    gr_sum = gr_n = gr_sum_early = gr_n_early = 0.0
+    final_err = final_z = max_err = t_end = 0.0
+    min_z = np.inf
+    t_enter = -1.0
+    max_tilt = -1.0
     g = plant_p[PP_G]
     ge_on = plant_p[PP_GE] != 0.0
     rotor_limits = plant_p[PP_FMIN] > -np.inf or plant_p[PP_FMAX] < np.inf
@@ -165,16 +220,17 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
         if status == STATUS_COMPLETED and not err <= pos_limit:
             status = STATUS_POSITION
         if status != STATUS_COMPLETED:
-            metrics[M_T_END] = t
+            t_end = t
             break
-        measure(x, noise[k], sensor_p, s_sens, y, k == 0)
+        draw_sample(rng, sensor_p, e)
+        measure(x, e, sensor_p, s_sens, y, k == 0)
         controller_step(ctrl_kind, ctrl_p, ctrl_s, t, y, r, u, internals, work)
         if rotor_limits:
             limit_rotor_forces(u, plant_p)
         if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
                 and math.isfinite(u[3])):
             status = STATUS_NONFINITE_INPUT
-            metrics[M_T_END] = t
+            t_end = t
             break
         if record:
             for i in range(12):
@@ -187,40 +243,40 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
             for i in range(n_int):
                 out_int[k, i] = internals[i]
         # Online metrics.
-        metrics[M_SSE_X] += ex * ex
-        metrics[M_SSE_Y] += ey * ey
-        metrics[M_SSE_Z] += ez * ez
-        metrics[M_ROWS] += 1.0
-        if x[2] < metrics[M_MIN_Z]:
-            metrics[M_MIN_Z] = x[2]
+        sse_x += ex * ex
+        sse_y += ey * ey
+        sse_z += ez * ez
+        n_rows += 1.0
+        if x[2] < min_z:
+            min_z = x[2]
         if t >= tilt_from - 1e-9 * Tc:
             tilt = max(abs(x[3]), abs(x[4]))
-            if tilt > metrics[M_MAX_TILT_5]:
-                metrics[M_MAX_TILT_5] = tilt
-        metrics[M_SS_U1G] += (u[0] - g) * (u[0] - g)
+            if tilt > max_tilt:
+                max_tilt = tilt
+        ss_u1g += (u[0] - g) * (u[0] - g)
         if k > 0:
-            metrics[M_TV_U2] += abs(u[1] - u2_prev)
-            metrics[M_TV_U3] += abs(u[2] - u3_prev)
+            tv_u2 += abs(u[1] - u2_prev)
+            tv_u3 += abs(u[2] - u3_prev)
         u2_prev = u[1]
         u3_prev = u[2]
-        if metrics[M_T_ENTER] < 0.0 and x[2] <= plant_p[PP_Z0]:
-            metrics[M_T_ENTER] = t
+        if t_enter < 0.0 and x[2] <= plant_p[PP_Z0]:
+            t_enter = t
         if gr_index >= 0:
             gr = 0.0
             if ge_on:
                 gr = ground_effect(x[2], plant_p[PP_A], plant_p[PP_ZCG], plant_p[PP_Z0])
             gr_err = abs(gr - internals[gr_index])
             if t >= t_total - tail - 1e-9 * Tc:
-                metrics[M_GR_ERR] += gr_err
-                metrics[M_GR_N] += 1.0
-            if metrics[M_T_ENTER] >= 0.0 and t < metrics[M_T_ENTER] + tail - 1e-9 * Tc:
-                metrics[M_GR_ERR_EARLY] += gr_err
-                metrics[M_GR_N_EARLY] += 1.0
-        if err > metrics[M_MAX_ERR]:
-            metrics[M_MAX_ERR] = err
-        metrics[M_FINAL_ERR] = err
-        metrics[M_FINAL_Z] = x[2]
-        metrics[M_T_END] = t
+                gr_sum += gr_err
+                gr_n += 1.0
+            if t_enter >= 0.0 and t < t_enter + tail - 1e-9 * Tc:
+                gr_sum_early += gr_err
+                gr_n_early += 1.0
+        if err > max_err:
+            max_err = err
+        final_err = err
+        final_z = x[2]
+        t_end = t
         for i in range(12):
             final_x[i] = x[i]
         for i in range(4):
@@ -233,4 +289,8 @@ def run_mission(x0, plant_p, waypoints, knots, psi_d, sensor_p, noise, ctrl_kind
         # Plant: n_sub RK4 steps with u held over the control period.
         for j in range(n_sub):
             x = rk4_step(t + j * dt, x, u, plant_p, dt)
+    m_out = (sse_x, sse_y, sse_z, n_rows, min_z, max_tilt, ss_u1g, tv_u2, tv_u3, gr_sum, gr_n,
+             final_err, final_z, max_err, t_end, gr_sum_early, gr_n_early, t_enter)
+    for i in range(N_METRICS):
+        metrics[i] = m_out[i]
     return status, rows

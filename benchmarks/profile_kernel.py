@@ -86,7 +86,7 @@ def _time_controller(n, kind, cp, cs0, y, r, u, internals, work):
     cp, cs0, y, r, u = borrow(cp), borrow(cs0), borrow(y), borrow(r), borrow(u)
     internals, work = borrow(internals), borrow(work)
     acc = 0.0
-    cs = borrow(cs0.copy())
+    cs = cs0.copy()
     for k in range(n):
         if k % 1000 == 0:
             for i in range(cs.shape[0]):

@@ -229,3 +229,32 @@ def test_metrics_see_the_ground_effect():
     assert m["final_z_m"] == pytest.approx(r.x[-1, 2], abs=1e-12)
     assert 0.5 < m["final_z_m"] < 1.2
     assert m["min_z_m"] == pytest.approx(r.x[:, 2].min(), abs=1e-12)
+
+
+def classic_rk4(x, u, p, h):
+    """Textbook RK4 on the allocating vector field f (libm trigonometry at every stage)."""
+    k1 = f(0.0, x, u, p)
+    k2 = f(0.0, x + 0.5 * h * k1, u, p)
+    k3 = f(0.0, x + 0.5 * h * k2, u, p)
+    k4 = f(0.0, x + h * k3, u, p)
+    return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@pytest.mark.parametrize("rate", [1.0, 120.0])
+def test_rk4_step_is_classic_rk4(rate):
+    """The engine's RK4 (stage sines and cosines by the addition theorem) is the textbook RK4 to
+    rounding, over 2000 steps; at 120 rad/s the stage increments leave the series' range and
+    libm is used instead."""
+    p = PlantParams(ground_effect=True).to_array()
+    rng = np.random.default_rng(3)
+    x = np.zeros(12)
+    x[2] = 5.0
+    x[3:6] = (0.4, -0.3, 2.0)
+    x[9:12] = rate * np.array([1.0, -0.7, 0.5])
+    y = x.copy()
+    for i in range(2000):
+        u = np.array([G + rng.normal(), rng.normal(), rng.normal(), rng.normal()])
+        x = np.array(rk4_step(i * 1e-3, x, u, p, 1e-3))
+        y = classic_rk4(y, u, p, 1e-3)
+    scale = np.maximum(np.abs(y), 1.0)
+    assert np.all(np.abs(x - y) / scale < 1e-12), np.abs(x - y).max()

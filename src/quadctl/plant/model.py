@@ -32,20 +32,56 @@ def ground_effect(z, A, z_cg, z0):
 
 
 @hot
-def derivative(t, x, u, p):
-    """dx/dt of eqs. (5)-(10) as a 12-tuple; `x` is a 12-tuple or array (the pure vector field).
+def attitude_trig(x):
+    """(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi) of the state x."""
+    return (math.sin(x[3]), math.cos(x[3]), math.sin(x[4]), math.cos(x[4]),
+            math.sin(x[5]), math.cos(x[5]))
+
+
+# Largest angle increment for which `shifted_trig` uses the series; beyond it, libm. On
+# |d| <= 1/16 the truncation error of the series below is under 1e-20 relative (d^11/11!, d^12/12!).
+SHIFT_MAX = 0.0625
+
+
+@hot
+def _shift(s0, c0, d, angle):
+    """(sin, cos) of `angle` = a0 + d, from s0 = sin a0, c0 = cos a0 by the addition theorem.
+
+    sin d and cos d - 1 come from their Taylor series (Horner in d^2), written as corrections to
+    s0 and c0 so that nothing cancels; for |d| > SHIFT_MAX (or a non-finite d) libm is called on
+    `angle` itself. Agrees with libm to a few ulp (tested).
+    """
+    if not abs(d) <= SHIFT_MAX:
+        return math.sin(angle), math.cos(angle)
+    d2 = d * d
+    sd = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0
+                                                             + d2 * (1.0 / 362880.0)))))
+    cm1 = d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0
+                                                               + d2 * (-1.0 / 3628800.0)))))
+    return s0 + (s0 * cm1 + c0 * sd), c0 + (c0 * cm1 - s0 * sd)
+
+
+@hot
+def shifted_trig(tr, x, d_phi, d_theta, d_psi):
+    """`attitude_trig(x)` for a state x whose angles are those of `tr` plus (d_phi, d_theta,
+    d_psi): the RK4 stages, whose angles move by h/2 or h times a rate within a step."""
+    sph, cph = _shift(tr[0], tr[1], d_phi, x[3])
+    sth, cth = _shift(tr[2], tr[3], d_theta, x[4])
+    sps, cps = _shift(tr[4], tr[5], d_psi, x[5])
+    return (sph, cph, sth, cth, sps, cps)
+
+
+@hot
+def derivative_trig(x, tr, u, p):
+    """dx/dt of eqs. (5)-(10) as a 12-tuple, given the attitude's sines and cosines `tr`
+    (`attitude_trig(x)`); `x` is a 12-tuple or array.
 
     `p` is the flat vector of `PlantParams.to_array`; the input scales p[PP_S1..PP_S4] model a
     controller whose nominal mass/inertia differ from the vehicle's (1.0 by default), and
     p[PP_DX..PP_DZ] are constant disturbance accelerations (zero by default). Returning a tuple
     lets the compiled RK4 keep the state in registers.
     """
-    cph = math.cos(x[3])
-    sph = math.sin(x[3])
-    cth = math.cos(x[4])
-    sth = math.sin(x[4])
-    cps = math.cos(x[5])
-    sps = math.sin(x[5])
+    sph, cph, sth, cth, sps, cps = tr
     u1 = u[0] * p[PP_S1]
     gr = 0.0
     if p[PP_GE] != 0.0:
@@ -59,6 +95,13 @@ def derivative(t, x, u, p):
         u[2] * p[PP_S3] * p[PP_L],                       # (9)
         u[3] * p[PP_S4],                                 # (10)
     )
+
+
+@hot
+def derivative(t, x, u, p):
+    """dx/dt of eqs. (5)-(10) as a 12-tuple; `x` is a 12-tuple or array (the pure vector field).
+    See `derivative_trig` for `p`."""
+    return derivative_trig(x, attitude_trig(x), u, p)
 
 
 @hot

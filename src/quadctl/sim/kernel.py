@@ -19,7 +19,9 @@ from quadctl._jit import ERROR_MODEL, borrow, hot
 from quadctl.control.feedback_linearization import fl_step
 from quadctl.control.params import KIND_FL
 from quadctl.control.sliding_mode import smc_step
-from quadctl.plant.model import derivative, ground_effect, limit_rotor_forces
+from quadctl.plant.model import (
+    attitude_trig, derivative_trig, ground_effect, limit_rotor_forces, shifted_trig,
+)
 from quadctl.plant.params import PP_A, PP_FMAX, PP_FMIN, PP_G, PP_GE, PP_Z0, PP_ZCG
 from quadctl.reference.smoothstep import N_REF, reference_at
 from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE, draw_sample, measure, sensor_init
@@ -100,11 +102,21 @@ def rk4_step(t, x, u, p, h):
 
     The state is a 12-tuple (an array is accepted too) so that LLVM keeps it in registers: with
     arrays for the stages it must assume they alias and goes through memory (~40 % slower).
+    The sines and cosines of the attitude are evaluated by libm at the step's start only; the
+    stages' angles differ from it by h/2 or h times a rate, and their sines and cosines follow
+    by the addition theorem (`quadctl.plant.model.shifted_trig`, libm again for a large
+    increment). libm's sincos was ~35 % of a control step; this is RK4 all the same, with
+    rounding differences of a few ulp in the stage trigonometry.
     """
-    k1 = derivative(t, x, u, p)
-    k2 = derivative(t + 0.5 * h, _axpy(x, 0.5 * h, k1), u, p)
-    k3 = derivative(t + 0.5 * h, _axpy(x, 0.5 * h, k2), u, p)
-    k4 = derivative(t + h, _axpy(x, h, k3), u, p)
+    a = 0.5 * h
+    tr = attitude_trig(x)
+    k1 = derivative_trig(x, tr, u, p)
+    x2 = _axpy(x, a, k1)
+    k2 = derivative_trig(x2, shifted_trig(tr, x2, a * k1[3], a * k1[4], a * k1[5]), u, p)
+    x3 = _axpy(x, a, k2)
+    k3 = derivative_trig(x3, shifted_trig(tr, x3, a * k2[3], a * k2[4], a * k2[5]), u, p)
+    x4 = _axpy(x, h, k3)
+    k4 = derivative_trig(x4, shifted_trig(tr, x4, h * k3[3], h * k3[4], h * k3[5]), u, p)
     return _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
 
 

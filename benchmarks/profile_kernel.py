@@ -75,18 +75,17 @@ def _time_measure(n, x, noise, sp, s, y):
 def _time_draw(n, rng, sp, e):
     rng, sp, e = borrow(rng), borrow(sp), borrow(e)
     acc = 0.0
-    for k in range(n):
+    for _ in range(n):
         draw_sample(rng, sp, e)
         acc += e[0]
     return acc
 
 
 @njit(cache=True)
-def _time_controller(n, kind, cp, cs0, y, r, u, internals, work):
-    cp, cs0, y, r, u = borrow(cp), borrow(cs0), borrow(y), borrow(r), borrow(u)
-    internals, work = borrow(internals), borrow(work)
+def _time_controller(n, kind, cp, cs0, cs, y, r, u, internals, work):
+    cp, cs0, cs, y, r = borrow(cp), borrow(cs0), borrow(cs), borrow(y), borrow(r)
+    u, internals, work = borrow(u), borrow(internals), borrow(work)
     acc = 0.0
-    cs = cs0.copy()
     for k in range(n):
         if k % 1000 == 0:
             for i in range(cs.shape[0]):
@@ -125,7 +124,7 @@ def profile(name: str = "paper-asmc-noise", n: int = 200_000) -> dict:
         "reference_at": _per_call(_time_reference, n, ki.waypoints, ki.knots, ki.psi_d, r),
         "measure": _per_call(_time_measure, n, x.copy(), noise[0].copy(), ki.sensor_p, s, y),
         "controller_step": _per_call(_time_controller, n, ki.ctrl_kind, ki.ctrl_p, ki.ctrl_s0,
-                                     y, r, u, internals, work),
+                                     ki.ctrl_s0.copy(), y, r, u, internals, work),
         "vector_field": _per_call(_time_vector_field, n, x.copy(), u, ki.plant_p, np.empty(12)),
         "rk4_step (4 vector_field)": _per_call(_time_rk4, n, x.copy(), u, ki.plant_p, ki.dt),
     }
@@ -136,7 +135,8 @@ def profile(name: str = "paper-asmc-noise", n: int = 200_000) -> dict:
     def once():
         m = np.zeros(kernel.N_METRICS)
         kernel.run_mission(ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p,
-                           np.random.default_rng(0), ki.ctrl_kind, ki.ctrl_p, ki.ctrl_s0.copy(), ki.n_int,
+                           np.random.default_rng(0), ki.ctrl_kind, ki.ctrl_p,
+                           ki.ctrl_s0.copy(), ki.n_int,
                            ki.gr_index, ki.dt, ki.n_sub, ki.n_ctrl, ki.pos_limit, ki.tilt_from,
                            ki.tail, False, empty, empty, empty, empty, empty, m, np.zeros(12),
                            np.zeros(4), np.zeros(max(ki.n_int, 1)))

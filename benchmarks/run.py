@@ -224,16 +224,23 @@ def _steps(batch) -> int:
     return int(np.sum(np.maximum(batch.rows - 1, 0) * n_sub))
 
 
-def batch_kernel(runs: int, duration: float) -> dict:
+def batch_kernel(runs: int, duration: float, repeat: int = 3) -> dict:
     import quadctl
     from quadctl.sim.batch import run_batch
 
     sc = quadctl.load_scenario(BATCH_SCENARIO, {"sim.duration": duration})
     run_batch(sc, [0])
-    wall, b = _best(lambda: run_batch(sc, range(runs)), 1)
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        b = run_batch(sc, range(runs))
+        walls.append(time.perf_counter() - t0)
+    wall = min(walls)
     steps = _steps(b)
-    return {"runs": runs, "sim_s": duration, "wall_s": wall, "vehicle_steps": steps,
-            "steps_per_s": steps / wall, "completed": int((b.status_code == 0).sum())}
+    return {"runs": runs, "sim_s": duration, "wall_s": wall, "wall_s_all": walls,
+            "vehicle_steps": steps, "steps_per_s": steps / wall,
+            "steps_per_s_median": steps / float(np.median(walls)),
+            "completed": int((b.status_code == 0).sum())}
 
 
 def chunk_size_for(runs: int, workers: int) -> int:
@@ -490,21 +497,25 @@ def report(R: dict) -> str:
     L += ["## (d) batch throughput, paper-asmc-noise", "",
           ("Vehicle-steps per second (one vehicle-step = one 1 ms RK4 plant step of one vehicle, "
           "with its 1 kHz sensor and controller step). *kernel*: `quadctl.sim.batch.run_batch` "
-          "(noise drawn per run with `default_rng(seed)`, metrics). *sweep*: a whole "
+          "(each run on its own thread slot, noise drawn in the loop from `default_rng(seed)`, "
+          "metrics; best of 3 repeats, all listed: this shared machine varies by 10-20 % "
+          "between repeats). *sweep*: a whole "
           "`quadctl sweep` without figures (Parquet chunk files, table, summary; chunks of "
           "runs / (4 x cores) runs, at most 100, so that every Dask worker has work). "
           f"*dask*: the same sweep through a LocalCluster of {R['dask'].get('workers', '?')} "
           "worker processes x 1 thread on 127.0.0.1 (started once, "
           f"{R['dask'].get('cluster_start_s', float('nan')):.1f} s, not counted). "
           "The 10000-run line uses 5 s missions."), "",
-          ("| runs x mission | kernel [M steps/s] | kernel wall [s] | sweep [M steps/s] | "
-          "dask [M steps/s] | dask wall [s] |"), "|---|---|---|---|---|---|"]
+          ("| runs x mission | kernel [M steps/s] | kernel wall [s] | kernel walls, all repeats "
+          "[s] | sweep [M steps/s] | dask [M steps/s] | dask wall [s] |"),
+          "|---|---|---|---|---|---|---|"]
     drows = R["dask"].get("rows", [])
     for i, r in enumerate(R["batch"]):
         k, s = r["kernel"], r["sweep_local"]
         d = drows[i] if i < len(drows) else None
+        walls = ", ".join(f"{w:.2f}" for w in k.get("wall_s_all", [k["wall_s"]]))
         L.append(f"| {k['runs']} x {k['sim_s']:g} s | {_m(k['steps_per_s'])} | "
-                 f"{k['wall_s']:.2f} | {_m(s['steps_per_s'])} | "
+                 f"{k['wall_s']:.2f} | {walls} | {_m(s['steps_per_s'])} | "
                  + (f"{_m(d['steps_per_s'])} | {d['wall_s']:.2f} |" if d else "- | - |"))
     if "error" in R["dask"]:
         L.append(f"\nDask: {R['dask']['error']}")
@@ -527,16 +538,19 @@ def report(R: dict) -> str:
           "loop, ns per call."), "", "| stage | ns |", "|---|---|"]
     L += [f"| {k} | {v:.1f} |" for k, v in p.items()]
     step = p["run_mission, per control step"]
-    L += ["", (f"One control step (1 plant step at 1 kHz) costs {step:.0f} ns on one core, i.e. "
-          f"{1e3 / step:.2f} M vehicle-steps/s per core and at most "
+    L += ["", (f"One control step (1 plant step at 1 kHz) costs {step:.0f} ns on one core, noise "
+          f"draw included, i.e. {1e3 / step:.2f} M vehicle-steps/s per core and at most "
           f"{m['cores available'] * 1e3 / step:.2f} M/s on {m['cores available']} cores if the "
-          "batch scaled perfectly; 10 M/s on 2 cores needs <= 200 ns per step, noise draw "
-          "included (numpy's `standard_normal`, 6 draws per step: "
-          f"{p.get('noise draw (numpy, before the loop), per step', float('nan')):.0f} ns above)."),
-          "",
-          ("Adopted after measuring them on patched copies (bit-identical results): RK4 on "
-          "12-tuples instead of stage arrays (262 -> 155 ns per RK4 step), error_model='numpy' "
-          "(-15 %), direct indexing of the sliding-mode scratch array (-7 %)."), ""]
+          "batch scaled perfectly; 10 M/s on 2 cores needs <= 200 ns per step."), "",
+          ("Adopted after measuring them on patched copies, one thread, paper-asmc-noise, ns "
+          "per control step: RK4 on 12-tuples instead of stage arrays (262 -> 155 ns per RK4 "
+          "step); error_model='numpy' (-15 %); direct indexing of the sliding-mode scratch array "
+          "(-7 %); the noise drawn inside the loop with numba's Generator (same values as "
+          "numpy's bulk draw, 68 -> 19 ns); the loop's arrays as uncounted views, "
+          "`quadctl._jit.borrow` (293 -> 201 ns: numba's atomic reference counts of the arrays "
+          "passed to the inlined kernels were 40 % of a step on the profile); smoothstep on "
+          "precomputed coefficients (-8 ns); the RK4 stages' sines and cosines by the addition "
+          "theorem from the step's own (195 -> 173 ns)."), ""]
     return "\n".join(L)
 
 

@@ -258,3 +258,23 @@ def test_rk4_step_is_classic_rk4(rate):
         y = classic_rk4(y, u, p, 1e-3)
     scale = np.maximum(np.abs(y), 1.0)
     assert np.all(np.abs(x - y) / scale < 1e-12), np.abs(x - y).max()
+
+
+def test_compiled_loop_equals_the_same_code_uncompiled():
+    """The compiled engine against its own source run as plain Python (NUMBA_DISABLE_JIT=1,
+    every callee uncompiled too): the same bits, so the compiled loop is the code as written."""
+    import os
+    import subprocess
+    import sys
+
+    sc = quadctl.load_scenario("paper-asmc-noise", {"sim.duration": 0.05})
+    code = ("import sys, quadctl\n"
+            "r = quadctl.simulate(quadctl.load_scenario('paper-asmc-noise', "
+            "{'sim.duration': 0.05}), seed=4)\n"
+            "sys.stdout.write(' '.join(v.hex() for v in r.x[-1]) + ' '"
+            " + ' '.join(v.hex() for v in r.u[-1]))\n")
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout.split()
+    r = quadctl.simulate(sc, seed=4)
+    assert [float.fromhex(v) for v in out] == list(r.x[-1]) + list(r.u[-1])

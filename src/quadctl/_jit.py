@@ -75,3 +75,8 @@ def borrow(typingctx, obj):
         return view._getvalue()
 
     return obj(obj), codegen
+
+
+if numba.config.DISABLE_JIT:
+    def borrow(obj):  # noqa: F811 - pure Python (NUMBA_DISABLE_JIT=1) has no reference counts
+        return obj

@@ -146,8 +146,17 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
         rows[i] = rw
 
     if parallel and threads > 1 and n > 1:
+        # Each thread takes the next run from one shared iterator (next() on it is atomic under
+        # the GIL): runs of unequal length (a diverged run ends early) balance themselves, at
+        # one Python call per run rather than one future.
+        todo = iter(range(n))
+
+        def worker():
+            for i in todo:
+                one(i)
+
         with ThreadPoolExecutor(min(threads, n)) as pool:
-            for f in [pool.submit(one, i) for i in range(n)]:
+            for f in [pool.submit(worker) for _ in range(min(threads, n))]:
                 f.result()
     else:
         for i in range(n):

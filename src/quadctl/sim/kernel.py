@@ -1,10 +1,10 @@
 """The compiled fixed-step engine (SPEC section 7).
 
 Data flow per control step k (t = k T): termination check on the true state -> reference(t) ->
-noise E_k drawn from the run's Generator -> sensor(x, E_k) -> controller step -> rotor force limits (if any) -> record row k -> n_sub
-classic RK4 steps of the plant with the input held (zero-order hold). Everything here is plain
-scalar numba code over flat float64 arrays, free of Python objects, so the single run and the
-batch kernel share it.
+noise E_k drawn from the run's Generator -> sensor(x, E_k) -> controller step -> rotor force
+limits (if any) -> record row k -> n_sub classic RK4 steps of the plant with the input held
+(zero-order hold). Everything here is plain scalar numba code over flat float64 arrays, free of
+Python objects, so the single run and the batch share it.
 """
 
 from __future__ import annotations

@@ -114,6 +114,16 @@ def _sat(v, lim):
 
 
 @hot
+def _row(q, dq, qd, dqd, ddqd, k, c, mode, Phi):
+    """Row i of (28) and of the bracket of (31): S_i = e_i' + k_i e_i and
+    q_d'' - k_i e_i' - c_i sigma(S_i), with e = q - q_d."""
+    e = q - qd
+    de = dq - dqd
+    s = de + k * e
+    return s, ddqd - k * de - c * switching(s, mode, Phi)
+
+
+@hot
 def smc_step(cp, cs, t, y, r, u, internals, work):
     """One control step of the (adaptive) sliding mode law (28), (31), (33)-(37)."""
     mode = int(cp[SM_SIGMA])
@@ -137,50 +147,46 @@ def smc_step(cp, cs, t, y, r, u, internals, work):
     dtheta_d = cs[SM_S_THETAD + 1]
     ddphi_d = wf * wf * (phi_c - phi_d) - 2.0 * wf * dphi_d
     ddtheta_d = wf * wf * (theta_c - theta_d) - 2.0 * wf * dtheta_d
-    # Desired values and their first two derivatives for the six outputs, in work[0:18]
-    # (x_d, x_d', x_d'' of output i at work[i], work[6 + i], work[12 + i]); indexed directly,
-    # as slices cost a few ns each per step.
-    for a in range(3):
-        work[a] = r[a]
-        work[6 + a] = r[3 + a]
-        work[12 + a] = r[6 + a]
-    work[3] = phi_d
-    work[9] = dphi_d
-    work[15] = ddphi_d
-    work[4] = theta_d
-    work[10] = dtheta_d
-    work[16] = ddtheta_d
-    work[5] = r[15]
-    work[11] = r[16]
-    work[17] = r[17]
-    # Bracket of (31) for the six rows, in work[18:24].
-    for i in range(6):
-        e = y[i] - work[i]
-        de = y[6 + i] - work[6 + i]
-        s = de + cp[SM_K + i] * e                                           # (28)
-        internals[i] = s
-        work[18 + i] = work[12 + i] - cp[SM_K + i] * de - cp[SM_C + i] * switching(s, mode, Phi)
-    work[18] += cs[SM_S_U5]
-    work[19] += cs[SM_S_U6]
-    work[20] += cp[SM_G] - cs[SM_S_GR]
+    # Surface (28) and bracket of (31) for the six rows, on local values (kept in registers: the
+    # controller sits on the loop's critical path x -> y -> u -> x, and a round trip through a
+    # scratch array that LLVM must assume aliases `internals` costs latency). `work` is unused.
+    s1, b1 = _row(y[0], y[6], r[0], r[3], r[6], cp[SM_K], cp[SM_C], mode, Phi)
+    s2, b2 = _row(y[1], y[7], r[1], r[4], r[7], cp[SM_K + 1], cp[SM_C + 1], mode, Phi)
+    s3, b3 = _row(y[2], y[8], r[2], r[5], r[8], cp[SM_K + 2], cp[SM_C + 2], mode, Phi)
+    s4, b4 = _row(y[3], y[9], phi_d, dphi_d, ddphi_d, cp[SM_K + 3], cp[SM_C + 3], mode, Phi)
+    s5, b5 = _row(y[4], y[10], theta_d, dtheta_d, ddtheta_d, cp[SM_K + 4], cp[SM_C + 4], mode,
+                  Phi)
+    s6, b6 = _row(y[5], y[11], r[15], r[16], r[17], cp[SM_K + 5], cp[SM_C + 5], mode, Phi)
+    u5_hat = cs[SM_S_U5]
+    u6_hat = cs[SM_S_U6]
+    gr_hat = cs[SM_S_GR]
+    b1 += u5_hat
+    b2 += u6_hat
+    b3 += cp[SM_G] - gr_hat
     # U = G^-1 r, (31).
     if cp[SM_EXACT] != 0.0:
-        u1 = work[20] / (math.cos(y[3]) * math.cos(y[4]))
+        u1 = b3 / (math.cos(y[3]) * math.cos(y[4]))
     else:
-        u1 = work[20]
+        u1 = b3
     if u1 < cp[SM_U1MIN]:
         u1 = cp[SM_U1MIN]
     elif u1 > cp[SM_U1MAX]:
         u1 = cp[SM_U1MAX]
     u[0] = u1
-    u[1] = work[21] / cp[SM_L]
-    u[2] = work[22] / cp[SM_L]
-    u[3] = work[23]
-    internals[6] = work[18]
-    internals[7] = work[19]
-    internals[8] = cs[SM_S_U5]
-    internals[9] = cs[SM_S_U6]
-    internals[10] = cs[SM_S_GR]
+    u[1] = b4 / cp[SM_L]
+    u[2] = b5 / cp[SM_L]
+    u[3] = b6
+    internals[0] = s1
+    internals[1] = s2
+    internals[2] = s3
+    internals[3] = s4
+    internals[4] = s5
+    internals[5] = s6
+    internals[6] = b1
+    internals[7] = b2
+    internals[8] = u5_hat
+    internals[9] = u6_hat
+    internals[10] = gr_hat
     internals[11] = phi_d
     internals[12] = theta_d
     internals[13] = phi_c
@@ -189,9 +195,9 @@ def smc_step(cp, cs, t, y, r, u, internals, work):
     internals[16] = dtheta_d
     # Adaptation (33)-(34), explicit Euler at the control rate.
     T = cp[SM_T]
-    cs[SM_S_U5] -= cp[SM_GAMMA1] * internals[0] * T
-    cs[SM_S_U6] -= cp[SM_GAMMA2] * internals[1] * T
-    cs[SM_S_GR] += cp[SM_OMEGA] * internals[2] * T
+    cs[SM_S_U5] = u5_hat - cp[SM_GAMMA1] * s1 * T
+    cs[SM_S_U6] = u6_hat - cp[SM_GAMMA2] * s2 * T
+    cs[SM_S_GR] = gr_hat + cp[SM_OMEGA] * s3 * T
     # Advance the command filters exactly over one period with the command held.
     a00 = cp[SM_AD]
     a01 = cp[SM_AD + 1]

@@ -104,3 +104,27 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="threads = 0"):
         run_batch(sc, [1], threads=0)
     assert len(run_batch(sc, [])) == 0
+
+
+def test_an_error_in_one_run_stops_the_batch(monkeypatch):
+    """An exception (or Ctrl-C) in one run reaches the caller, and the other threads start no
+    further runs."""
+    import time
+
+    import quadctl.sim.batch as batch
+
+    sc = quadctl.load_scenario("paper-fl", SHORT)
+    calls = []
+
+    def fake_run_mission(*args):
+        seed = int(args[6].integers(1 << 30))   # the run's Generator identifies the run
+        calls.append(seed)
+        time.sleep(0.01)
+        if len(calls) == 3:
+            raise RuntimeError("boom")
+        return 0, 1
+
+    monkeypatch.setattr(batch, "run_mission", fake_run_mission)
+    with pytest.raises(RuntimeError, match="boom"):
+        batch.run_batch(sc, range(50), threads=2)
+    assert 3 <= len(calls) <= 5

@@ -170,21 +170,24 @@ def test_row_replays_exactly_with_quadctl_simulate(swept, i, tmp_path):
 
 
 def test_interrupted_sweep_resumes_to_the_same_table(swept, tmp_path):
-    """Killed after two chunks (an exception from the chunk hook, as a Ctrl-C would be), then
-    --resume: the final table equals the uninterrupted sweep's."""
+    """Killed after two chunk files are written (an exception from the chunk hook, as a Ctrl-C
+    would be; chunks run a few at a time, so which two is not fixed), then --resume: the final
+    table equals the uninterrupted sweep's."""
     out = tmp_path / "cut"
+    written = []
 
     def stop(c):
-        if c == 1:
+        written.append(c)
+        if len(written) == 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
         run_sweep(small_plan(), out, progress=False, figures=False, on_chunk=stop)
-    assert sorted(p.name for p in (out / "chunks").iterdir()) == [
-        "chunk-00000.parquet", "chunk-00001.parquet"]
+    assert sorted(p.name for p in (out / "chunks").iterdir()) == sorted(
+        chunk_path(out, c).name for c in written)
     assert not (out / "runs.parquet").exists()
     res = run_sweep(small_plan(), out, resume=True, progress=False, figures=False)
-    assert res.chunks_run == 1
+    assert res.chunks_run == small_plan().n_chunks - 2
     pd.testing.assert_frame_equal(res.table, swept.table)
     assert res.table.equals(swept.table)
 

@@ -13,7 +13,8 @@ Runs are grouped in chunks of `SweepPlan.chunk_size`; each chunk is one call of 
 (`quadctl.sim.batch`) and one file ``chunks/chunk-NNNNN.parquet``, written to a temporary name and
 renamed. A killed sweep loses at most the chunks in flight; ``resume=True`` runs only the missing
 chunks, and the final table equals that of an uninterrupted sweep. The executor ("local": the
-parallel kernel on this machine; "dask": chunks sent to a Dask cluster) never changes a result.
+batch kernel on this machine's cores, a few chunks at a time; "dask": chunks sent to a Dask
+cluster) never changes a result.
 
 Output directory::
 
@@ -397,8 +398,7 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
 
     try:
         if executor == "local":
-            for c in todo:
-                finish(c, run_chunk(plan.task(c), parallel=True))
+            _run_local(plan, todo, finish)
         elif todo:
             _run_dask(plan, todo, scheduler, n_workers, finish)
     except SweepError:
@@ -418,6 +418,40 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
     _write_outputs(d, table, summary, plan, figures)
     return SweepOutcome(directory=d, table=table, summary=summary, chunks_run=len(todo),
                         seconds=seconds)
+
+
+def chunks_in_flight() -> int:
+    """Chunks a local sweep runs at once, each on all cores: two per core, so that one chunk's
+    set-up, last runs and table (Python, under the GIL) overlap other chunks' compiled runs and
+    the cores do not idle between chunks (measured on 2 cores: 1000 runs of 45 s at 7.5 M
+    vehicle-steps/s one chunk at a time, 9.3 with two in flight, 10.2 with four)."""
+    from quadctl.sim.batch import default_threads
+
+    return 2 * default_threads()
+
+
+def _run_local(plan, todo, finish):
+    """Run the chunks `todo` here, `chunks_in_flight()` at a time, and `finish` each one in
+    this thread as it completes, in chunk order among those done together. An interrupt
+    cancels the chunks not yet started."""
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+    pending = list(todo)
+    k = chunks_in_flight()
+    with ThreadPoolExecutor(k) as pool:
+        running: dict = {}
+        try:
+            while pending or running:
+                while pending and len(running) < k:
+                    c = pending.pop(0)
+                    running[pool.submit(run_chunk, plan.task(c), parallel=True)] = c
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for f in sorted(done, key=running.get):
+                    finish(running.pop(f), f.result())
+        except BaseException:
+            for f in running:
+                f.cancel()
+            raise
 
 
 def _run_dask(plan, todo, scheduler, n_workers, finish):

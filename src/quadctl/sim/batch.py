@@ -23,6 +23,7 @@ and gains, mission, duration.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -149,15 +150,28 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
         # Each thread takes the next run from one shared iterator (next() on it is atomic under
         # the GIL): runs of unequal length (a diverged run ends early) balance themselves, at
         # one Python call per run rather than one future.
+        # An interrupt (Ctrl-C) or an error stops the other threads after their current run.
         todo = iter(range(n))
+        stop = threading.Event()
 
         def worker():
             for i in todo:
-                one(i)
+                if stop.is_set():
+                    return
+                try:
+                    one(i)
+                except BaseException:
+                    stop.set()
+                    raise
 
         with ThreadPoolExecutor(min(threads, n)) as pool:
-            for f in [pool.submit(worker) for _ in range(min(threads, n))]:
-                f.result()
+            futures = [pool.submit(worker) for _ in range(min(threads, n))]
+            try:
+                for f in futures:
+                    f.result()
+            except BaseException:
+                stop.set()
+                raise
     else:
         for i in range(n):
             one(i)

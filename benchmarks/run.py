@@ -542,15 +542,15 @@ def report(R: dict) -> str:
           f"draw included, i.e. {1e3 / step:.2f} M vehicle-steps/s per core and at most "
           f"{m['cores available'] * 1e3 / step:.2f} M/s on {m['cores available']} cores if the "
           "batch scaled perfectly; 10 M/s on 2 cores needs <= 200 ns per step."), "",
-          ("Adopted after measuring them on patched copies, one thread, paper-asmc-noise, ns "
-          "per control step: RK4 on 12-tuples instead of stage arrays (262 -> 155 ns per RK4 "
-          "step); error_model='numpy' (-15 %); direct indexing of the sliding-mode scratch array "
-          "(-7 %); the noise drawn inside the loop with numba's Generator (same values as "
-          "numpy's bulk draw, 68 -> 19 ns); the loop's arrays as uncounted views, "
-          "`quadctl._jit.borrow` (293 -> 201 ns: numba's atomic reference counts of the arrays "
-          "passed to the inlined kernels were 40 % of a step on the profile); smoothstep on "
-          "precomputed coefficients (-8 ns); the RK4 stages' sines and cosines by the addition "
-          "theorem from the step's own (195 -> 173 ns)."), ""]
+          ('Adopted after measuring them on patched copies, one thread, paper-asmc-noise, ns per'
+           ' control step: RK4 on 12-tuples instead of stage arrays (262 -> 155 ns per RK4 '
+           "step); error_model='numpy' (-15 %); no slices of the sliding-mode scratch array (-7 "
+           "%; it is now local values); the noise drawn inside the loop with numba's Generator "
+           "(same values as numpy's bulk draw, 68 -> 19 ns); the loop's arrays as uncounted "
+           "views, `quadctl._jit.borrow` (293 -> 201 ns: numba's atomic reference counts of the "
+           'arrays passed to the inlined kernels were 40 % of a step on the profile); smoothstep'
+           " on precomputed coefficients (-8 ns); the RK4 stages' sines and cosines by the "
+           "addition theorem from the step's own (195 -> 173 ns)."), ""]
     return "\n".join(L)
 
 

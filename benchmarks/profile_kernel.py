@@ -126,7 +126,7 @@ def profile(name: str = "paper-asmc-noise", n: int = 200_000) -> dict:
         "controller_step": _per_call(_time_controller, n, ki.ctrl_kind, ki.ctrl_p, ki.ctrl_s0,
                                      ki.ctrl_s0.copy(), y, r, u, internals, work),
         "vector_field": _per_call(_time_vector_field, n, x.copy(), u, ki.plant_p, np.empty(12)),
-        "rk4_step (4 vector_field)": _per_call(_time_rk4, n, x.copy(), u, ki.plant_p, ki.dt),
+        "rk4_step (4 stages)": _per_call(_time_rk4, n, x.copy(), u, ki.plant_p, ki.dt),
     }
     # The whole loop, per control step, without recording.
     nrows = ki.n_ctrl + 1

@@ -128,3 +128,16 @@ def test_an_error_in_one_run_stops_the_batch(monkeypatch):
     with pytest.raises(RuntimeError, match="boom"):
         batch.run_batch(sc, range(50), threads=2)
     assert 3 <= len(calls) <= 5
+
+
+def test_stop_event_cancels_the_runs_not_started():
+    import threading
+
+    from quadctl.sim.batch import BatchCancelled
+
+    sc = quadctl.load_scenario("paper-fl", SHORT)
+    stop = threading.Event()
+    stop.set()
+    with pytest.raises(BatchCancelled):
+        run_batch(sc, range(3), stop=stop)
+    assert len(run_batch(sc, [], stop=stop)) == 0

@@ -3,6 +3,7 @@ memory, both ways, and only arrays and Generators can be borrowed."""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 from numba import njit
@@ -39,6 +40,7 @@ def test_borrowed_generator_draws_the_generators_stream():
     np.testing.assert_array_equal(got, np.random.default_rng(5).standard_normal(100))
 
 
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="pure Python: borrow is the identity")
 def test_only_arrays_and_generators():
     @njit
     def bad(x):
@@ -46,3 +48,39 @@ def test_only_arrays_and_generators():
 
     with pytest.raises(TypingError):
         bad(1.0)
+
+
+def test_borrow_is_only_taken_of_the_functions_own_parameters():
+    """The rule that keeps the uncounted views safe, checked on the package's source: every
+    `borrow(...)` is `name = borrow(name)` on a parameter of the enclosing function (its caller
+    holds the array for the whole call), and that function is not inlined into its caller."""
+    import ast
+    from pathlib import Path
+
+    import quadctl
+
+    root = Path(quadctl.__file__).parent
+    checked = 0
+    for path in sorted(root.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for fn in [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)]:
+            calls = [n for n in ast.walk(fn) if isinstance(n, ast.Call)
+                     and isinstance(n.func, ast.Name) and n.func.id == "borrow"]
+            if not calls:
+                continue
+            where = f"{path.relative_to(root)}:{fn.name}"
+            params = {a.arg for a in fn.args.args}
+            ok = set()
+            for node in ast.walk(fn):
+                if (isinstance(node, ast.Assign) and isinstance(node.value, ast.Call)
+                        and node.value in calls):
+                    (target,) = node.targets
+                    (arg,) = node.value.args
+                    assert isinstance(target, ast.Name) and isinstance(arg, ast.Name), where
+                    assert target.id == arg.id and arg.id in params, where
+                    ok.add(node.value)
+            assert ok == set(calls), f"{where}: borrow() outside `name = borrow(name)`"
+            decorators = [ast.unparse(d) for d in fn.decorator_list]
+            assert "hot" not in decorators, f"{where}: inlined, its caller's arrays unknown"
+            checked += len(calls)
+    assert checked >= 20      # the simulation loop borrows all its arrays

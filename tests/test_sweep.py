@@ -171,8 +171,9 @@ def test_row_replays_exactly_with_quadctl_simulate(swept, i, tmp_path):
 
 def test_interrupted_sweep_resumes_to_the_same_table(swept, tmp_path):
     """Killed after two chunk files are written (an exception from the chunk hook, as a Ctrl-C
-    would be; chunks run a few at a time, so which two is not fixed), then --resume: the final
-    table equals the uninterrupted sweep's."""
+    would be; chunks run a few at a time, so which two is not fixed, and chunks that had
+    completed by then are written too), then --resume: the final table equals the
+    uninterrupted sweep's."""
     out = tmp_path / "cut"
     written = []
 
@@ -183,11 +184,12 @@ def test_interrupted_sweep_resumes_to_the_same_table(swept, tmp_path):
 
     with pytest.raises(KeyboardInterrupt):
         run_sweep(small_plan(), out, progress=False, figures=False, on_chunk=stop)
+    assert len(written) >= 2
     assert sorted(p.name for p in (out / "chunks").iterdir()) == sorted(
         chunk_path(out, c).name for c in written)
     assert not (out / "runs.parquet").exists()
     res = run_sweep(small_plan(), out, resume=True, progress=False, figures=False)
-    assert res.chunks_run == small_plan().n_chunks - 2
+    assert res.chunks_run == small_plan().n_chunks - len(written)
     pd.testing.assert_frame_equal(res.table, swept.table)
     assert res.table.equals(swept.table)
 
@@ -302,3 +304,55 @@ def test_replay_of_string_and_array_values(tmp_path):
         summary = json.loads((out / "summary.json").read_text())
         for k, v in summary["metrics"].items():
             assert (v is None and math.isnan(t[k][i])) or v == t[k][i], k
+
+
+def _slow_fake_kernel(monkeypatch, calls, fail_at=None):
+    """Replace the compiled loop by a 20 ms stand-in that counts its calls (and raises at call
+    `fail_at`), to watch how a local sweep stops."""
+    import threading
+    import time
+
+    import quadctl.sim.batch as batch
+
+    lock = threading.Lock()
+
+    def fake_run_mission(*args):
+        with lock:
+            calls.append(1)
+            n = len(calls)
+        time.sleep(0.02)
+        if n == fail_at:
+            raise RuntimeError("boom")
+        return 0, 1
+
+    monkeypatch.setattr(batch, "run_mission", fake_run_mission)
+
+
+def test_interrupt_stops_a_local_sweep_after_the_runs_under_way(monkeypatch, tmp_path):
+    """Ctrl-C reaches the caller after the runs under way, not after every chunk in flight;
+    chunks that had completed are on disk."""
+    import _thread
+    import threading
+
+    calls: list = []
+    _slow_fake_kernel(monkeypatch, calls)
+    plan = small_plan(runs=400, chunk_size=20)
+    timer = threading.Timer(0.3, _thread.interrupt_main)
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_sweep(plan, tmp_path / "s", progress=False, figures=False)
+    finally:
+        timer.cancel()
+    assert len(calls) < 200                      # 400 runs were planned
+    files = list((tmp_path / "s" / "chunks").glob("*.parquet"))
+    assert len(files) * 20 <= len(calls)         # only completed chunks were written
+
+
+def test_error_in_a_chunk_stops_a_local_sweep(monkeypatch, tmp_path):
+    calls: list = []
+    _slow_fake_kernel(monkeypatch, calls, fail_at=30)
+    with pytest.raises(RuntimeError, match="boom"):
+        run_sweep(small_plan(runs=400, chunk_size=20), tmp_path / "s", progress=False,
+                  figures=False)
+    assert len(calls) < 100

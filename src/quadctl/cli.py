@@ -201,7 +201,7 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
 @click.option("--seed", type=click.IntRange(min=0), default=None,
               help="Base seed: run i uses SEED + i (default: the scenario's sim.seed).")
 @click.option("--executor", type=click.Choice(["local", "dask"]), default="local",
-              show_default=True, help="local: the parallel batch kernel on this machine; "
+              show_default=True, help="local: the batch kernel on this machine's cores; "
                                       "dask: chunks sent to a Dask cluster.")
 @click.option("--scheduler", metavar="ADDRESS", default=None,
               help="Dask scheduler, e.g. tcp://10.0.0.1:8786 (default with --executor dask: a "

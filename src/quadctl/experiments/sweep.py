@@ -33,6 +33,7 @@ import math
 import os
 import shlex
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -233,8 +234,10 @@ def build_scenario(data: dict, overrides: Sequence, origin: str):
     return validate_scenario(d, origin)
 
 
-def run_chunk(task: dict, *, parallel: bool = True):
+def run_chunk(task: dict, *, parallel: bool = True, threads: int | None = None, stop=None):
     """Run one chunk (a `SweepPlan.task`) and return its rows as a DataFrame.
+
+    `parallel`, `threads` and `stop` are passed to `quadctl.sim.batch.run_batch`.
 
     Runs whose drawn values are invalid become rows with status "invalid" and the error message;
     diverged runs are rows with status "diverged" and the kernel's reason.
@@ -264,7 +267,8 @@ def run_chunk(task: dict, *, parallel: bool = True):
                 cache[tag] = exc
         scen.append(cache[tag])
     ok = [j for j, s in enumerate(scen) if not isinstance(s, ScenarioError)]
-    batch = run_batch([scen[j] for j in ok], [seeds[j] for j in ok], parallel=parallel)
+    batch = run_batch([scen[j] for j in ok], [seeds[j] for j in ok], parallel=parallel,
+                      threads=threads, stop=stop)
     rows = []
     for j in range(len(runs)):
         row = {"run": runs[j], "seed": seeds[j]}
@@ -338,7 +342,8 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
     out : path, optional
         Output directory; default ``sweeps/<scenario>-<runs>/``.
     executor : {"local", "dask"}
-        "local": the parallel batch kernel here; "dask": chunks sent to a Dask cluster.
+        "local": the batch kernel on this machine's cores; "dask": chunks sent to a Dask
+        cluster.
     scheduler : str, optional
         Address of a Dask scheduler (``tcp://host:8786``); without it a LocalCluster on
         127.0.0.1 is started for the sweep and closed after it.
@@ -420,38 +425,56 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
                         seconds=seconds)
 
 
-def chunks_in_flight() -> int:
-    """Chunks a local sweep runs at once, each on all cores: two per core, so that one chunk's
-    set-up, last runs and table (Python, under the GIL) overlap other chunks' compiled runs and
-    the cores do not idle between chunks (measured on 2 cores: 1000 runs of 45 s at 7.5 M
-    vehicle-steps/s one chunk at a time, 9.3 with two in flight, 10.2 with four)."""
-    from quadctl.sim.batch import default_threads
-
-    return 2 * default_threads()
-
-
 def _run_local(plan, todo, finish):
-    """Run the chunks `todo` here, `chunks_in_flight()` at a time, and `finish` each one in
-    this thread as it completes, in chunk order among those done together. An interrupt
-    cancels the chunks not yet started."""
+    """Run the chunks `todo` on this machine and `finish` each one in this thread as it
+    completes (in chunk order among those done together).
+
+    Two runs per core compute at once (`2 x default_threads()` threads in all), spread over up
+    to that many chunks in flight: one chunk's set-up, table and files (Python, under the GIL)
+    then overlap other chunks' compiled runs, and the cores do not idle between chunks. On 2
+    cores, 1000 runs of 45 s went from 7.5 M vehicle-steps/s one chunk at a time to ~10.
+
+    On an interrupt or an error, the chunks in flight stop after their current run; those that
+    had completed are still written (no finished work is lost); then the first exception is
+    raised.
+    """
     from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
+    from quadctl.sim.batch import BatchCancelled, default_threads
+
     pending = list(todo)
-    k = chunks_in_flight()
+    budget = 2 * default_threads()
+    k = max(1, min(budget, len(pending)))       # chunks in flight
+    threads = max(1, budget // k)               # threads of each chunk's batch
+    stop = threading.Event()
+    errors: list = []
     with ThreadPoolExecutor(k) as pool:
         running: dict = {}
+
+        def collect_done(futures):
+            for f in sorted(futures, key=running.get):
+                c = running.pop(f)
+                if f.exception() is None:
+                    finish(c, f.result())
+                else:
+                    errors.append(f.exception())
+
         try:
-            while pending or running:
+            while (pending or running) and not errors:
                 while pending and len(running) < k:
                     c = pending.pop(0)
-                    running[pool.submit(run_chunk, plan.task(c), parallel=True)] = c
+                    f = pool.submit(run_chunk, plan.task(c), parallel=threads > 1,
+                                    threads=threads, stop=stop)
+                    running[f] = c
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for f in sorted(done, key=running.get):
-                    finish(running.pop(f), f.result())
-        except BaseException:
-            for f in running:
-                f.cancel()
-            raise
+                collect_done(done)
+        except BaseException as exc:   # an interrupt, or an error in `finish`
+            errors.append(exc)
+        if errors:
+            stop.set()
+            collect_done(list(running))        # waits for each chunk to complete or stop
+            # The first error that is not a consequence of the stop.
+            raise next((e for e in errors if not isinstance(e, BatchCancelled)), errors[0])
 
 
 def _run_dask(plan, todo, scheduler, n_workers, finish):

@@ -1,4 +1,4 @@
-"""Batched runs: many missions advanced by one compiled kernel, in parallel over runs.
+"""Batched runs: many missions through the compiled loop, in parallel over runs.
 
 Every run of a batch is one call of `quadctl.sim.kernel.run_mission`, the very compiled function
 `simulate` calls, with the same plant, sensor and controller code; a batch only skips the
@@ -89,8 +89,12 @@ class BatchResult:
                                self.final_int[i, :m])
 
 
+class BatchCancelled(Exception):
+    """Raised by `run_batch` when its `stop` event was set before every run had started."""
+
+
 def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
-              threads: int | None = None) -> BatchResult:
+              threads: int | None = None, stop: threading.Event | None = None) -> BatchResult:
     """Simulate many runs with the compiled kernel, recording metrics only.
 
     Parameters
@@ -105,6 +109,10 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
     threads : int, optional
         Threads when `parallel`; default: numba's thread count (``NUMBA_NUM_THREADS``, else the
         number of cores).
+    stop : threading.Event, optional
+        Set by another thread to abandon the batch: no run starts after it is set, the runs
+        under way finish, and `BatchCancelled` is raised. An error or an interrupt inside the
+        batch stops it the same way (and is raised as itself).
 
     Returns
     -------
@@ -134,6 +142,7 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
     fu = np.full((n, 4), np.nan)
     fi = np.full((n, n_int_max), np.nan)
     empty = np.zeros((0, 0))
+    ran = np.zeros(n, dtype=bool)
 
     def one(i):
         ki = kis[i]
@@ -145,36 +154,37 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
             fi[i, :max(ki.n_int, 1)])
         status[i] = st
         rows[i] = rw
+        ran[i] = True
 
-    if parallel and threads > 1 and n > 1:
-        # Each thread takes the next run from one shared iterator (next() on it is atomic under
-        # the GIL): runs of unequal length (a diverged run ends early) balance themselves, at
-        # one Python call per run rather than one future.
-        # An interrupt (Ctrl-C) or an error stops the other threads after their current run.
-        todo = iter(range(n))
+    if stop is None:
         stop = threading.Event()
+    todo = iter(range(n))   # next() on it is atomic under the GIL
 
-        def worker():
-            for i in todo:
-                if stop.is_set():
-                    return
-                try:
-                    one(i)
-                except BaseException:
-                    stop.set()
-                    raise
-
-        with ThreadPoolExecutor(min(threads, n)) as pool:
-            futures = [pool.submit(worker) for _ in range(min(threads, n))]
+    def worker():
+        for i in todo:
+            if stop.is_set():
+                return
             try:
-                for f in futures:
-                    f.result()
+                one(i)
             except BaseException:
                 stop.set()
                 raise
+
+    if parallel and threads > 1 and n > 1:
+        # Each thread takes the next run from the shared iterator: runs of unequal length (a
+        # diverged run ends early) balance themselves, at one Python call per run.
+        with ThreadPoolExecutor(min(threads, n)) as pool:
+            try:
+                futures = [pool.submit(worker) for _ in range(min(threads, n))]
+                for f in futures:
+                    f.result()
+            except BaseException:
+                stop.set()       # an interrupt (Ctrl-C) here: the threads end their current run
+                raise
     else:
-        for i in range(n):
-            one(i)
+        worker()
+    if not ran.all():
+        raise BatchCancelled(f"batch stopped before all of its {n} runs had run")
     return BatchResult(scenarios=scenarios, seeds=seeds, status_code=status, rows=rows,
                        kernel_metrics=km, final_x=fx, final_u=fu, final_int=fi)
 
@@ -194,7 +204,7 @@ def _inputs(scenarios):
 
 
 def default_threads() -> int:
-    """Cores available to this process (the numba thread count of the parallel kernel)."""
+    """Cores available to this process (the default thread count of a batch and of sweeps)."""
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux

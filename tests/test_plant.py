@@ -327,28 +327,3 @@ def test_a_run_with_rotor_limits_applies_only_realisable_forces():
     F = np.column_stack([r.derived[f"F{i}"] for i in range(1, 5)])
     assert F.min() >= -1e-9 and F.max() <= 12.0 + 1e-9
     assert np.isclose(F, 12.0, atol=1e-9).any()      # the limit was reached, so it was tested
-
-
-def test_shifted_trig_is_libm_to_a_few_ulp():
-    """RK4's stage trigonometry (addition theorem with series for sin d, cos d - 1) against libm,
-    on both sides of the series' range and for a non-finite increment."""
-    from quadctl.plant.model import SHIFT_MAX, attitude_trig, shifted_trig
-
-    rng = np.random.default_rng(11)
-    worst = 0.0
-    for _ in range(2000):
-        a = rng.uniform(-math.pi, math.pi, 3)
-        d = rng.uniform(-2 * SHIFT_MAX, 2 * SHIFT_MAX, 3) * rng.choice([1.0, 1e-3, 1e-6])
-        x0 = np.zeros(12)
-        x0[3:6] = a
-        x1 = x0.copy()
-        x1[3:6] = a + d
-        got = np.array(shifted_trig(attitude_trig(x0), x1, d[0], d[1], d[2]))
-        exact = np.array(attitude_trig(x1))
-        worst = max(worst, np.abs(got - exact).max())
-    assert worst < 4 * np.finfo(float).eps, worst
-    x0 = np.zeros(12)
-    x1 = np.zeros(12)
-    x1[3] = np.nan
-    got = shifted_trig(attitude_trig(x0), x1, np.nan, 0.0, 0.0)
-    assert math.isnan(got[0]) and math.isnan(got[1]) and got[2:] == (0.0, 1.0, 0.0, 1.0)

@@ -17,6 +17,7 @@ import hashlib
 import os
 from pathlib import Path
 
+import llvmlite.binding as llvm_binding
 import numba
 from numba import njit, types
 from numba.core import cgutils
@@ -46,15 +47,55 @@ def cache_dir() -> Path:
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(cache_dir())
 
+# LLVM vectorises a loop only if it can check, in few comparisons made before the loop, that the
+# arrays it reads and writes do not overlap (default: at most 8 checks). The lane loops of
+# `quadctl.sim.lanes` read and write some 30 rows of a group's state and command arrays, whose
+# strides are known only at run time, and need more. These are cost-model settings of LLVM's
+# loop vectoriser, for code compiled in this process: they change no result.
+LLVM_OPTIONS = ("-runtime-memory-check-threshold=1024", "-vectorize-memory-check-threshold=1024")
+for _option in LLVM_OPTIONS:
+    llvm_binding.set_option("", _option)
+
+
+def _wide_vectors() -> str | None:
+    """The CPU feature string that lets LLVM use 512-bit vectors, or None to keep numba's.
+
+    On AVX-512 CPUs LLVM's tuning prefers 256-bit vectors (older Xeons lowered their clock for
+    512-bit work); the lane loops run ~1.3x faster with 512-bit ones here (docs/engine.md).
+    Only when the CPU has AVX-512, the user has not set NUMBA_CPU_FEATURES or NUMBA_CPU_NAME,
+    and QUADCTL_WIDE_VECTORS is not "0". Compiled code and numba's cache are keyed by the
+    feature string, so code compiled either way is never mixed.
+    """
+    if os.environ.get("QUADCTL_WIDE_VECTORS", "1") == "0":
+        return None
+    if os.environ.get("NUMBA_CPU_FEATURES") or os.environ.get("NUMBA_CPU_NAME"):
+        return None
+    features = llvm_binding.get_host_cpu_features().flatten()
+    if "+avx512f" not in features.split(","):
+        return None
+    return features + ",-prefer-256-bit"
+
+
+if numba.config.CPU_FEATURES is None and _wide_vectors() is not None:
+    numba.config.CPU_NAME = llvm_binding.get_host_cpu_name()
+    numba.config.CPU_FEATURES = _wide_vectors()
+
 # error_model="numpy": a division by zero gives inf/nan (which the engine's divergence rules turn
 # into a "diverged" result) instead of raising inside the loop; it also drops the zero checks
 # from every division (-15 % per step, bit-identical results).
 ERROR_MODEL = "numpy"
+
+# Runs per lane group of the lane engine (`quadctl.sim.lanes`): the row length of its structure
+# of arrays, a compile-time constant so that LLVM knows the strides of the lane loops. 32 lanes
+# are four AVX-512 vectors (eight AVX2 ones) per row, and a group's working set (~1 kB a lane)
+# stays in the L1 and L2 caches.
+LANES = 32
 hot = njit(cache=True, inline="always", error_model=ERROR_MODEL)
 
 
 def borrow(obj):
-    """A view of the array (or numpy Generator) `obj` that numba's runtime does not count.
+    """A view of the array (or numpy Generator, or tuple of either) `obj` that numba's runtime
+    does not count.
 
     Numba reference-counts every array variable with atomic increments and decrements. Inside
     the simulation loop, each array handed to an inlined kernel is counted on entry and exit,
@@ -85,8 +126,35 @@ def _borrowed_view(typingctx, obj):
     return obj(obj), codegen
 
 
+@intrinsic
+def _borrowed_tuple(typingctx, obj):
+    """`borrow` of a homogeneous tuple of arrays or Generators: each element borrowed (the lane
+    engine's per-lane generators)."""
+    if not (isinstance(obj, types.UniTuple)
+            and isinstance(obj.dtype, (types.Array, types.NumPyRandomGeneratorType))):
+        return None
+
+    def codegen(context, builder, sig, args):
+        out = cgutils.get_null_value(context.get_value_type(sig.return_type))
+        for i in range(obj.count):
+            item = builder.extract_value(args[0], i)
+            view = cgutils.create_struct_proxy(obj.dtype)(context, builder, value=item)
+            view.meminfo = cgutils.get_null_value(view.meminfo.type)
+            view.parent = cgutils.get_null_value(view.parent.type)
+            out = builder.insert_value(out, view._getvalue(), i)
+        return out
+
+    return obj(obj), codegen
+
+
 @overload(borrow, inline="always")
 def _borrow_overload(obj):
+    if isinstance(obj, types.UniTuple) and isinstance(
+            obj.dtype, (types.Array, types.NumPyRandomGeneratorType)):
+        def impl_tuple(obj):
+            return _borrowed_tuple(obj)
+
+        return impl_tuple
     if not isinstance(obj, (types.Array, types.NumPyRandomGeneratorType)):
         return None
 

@@ -8,10 +8,11 @@ each plant step; its actuator chain is the optional per-rotor force limit throug
 
 from __future__ import annotations
 
-from quadctl._jit import hot
+from quadctl._jit import LANES, hot
 from quadctl.plant.interface import register_plant
 from quadctl.plant.model import (
-    attitude_trig, derivative_trig, ground_effect, limit_rotor_forces, shifted_trig,
+    attitude_trig, attitude_trig_lanes, derivative_trig, ground_effect, limit_rotor_forces,
+    shifted_trig, shifted_trig_lanes,
 )
 from quadctl.plant.params import (
     PP_A, PP_FMAX, PP_FMIN, PP_GE, PP_MIX, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0, PP_ZCG, PlantParams,
@@ -44,27 +45,50 @@ def _rk4_sum(x, c, k1, k2, k3, k4):
 
 
 @hot
+def _rk4(trig, shift, x, u, p, h):
+    """One classic RK4 step of eqs. (5)-(10) with u held. The attitude's sines and cosines are
+    `trig` of the step's start; the stages' angles differ from it by h/2 or h times a rate, and
+    theirs follow by the addition theorem (`shift`). (`trig`, `shift`) are (`attitude_trig`,
+    `shifted_trig`) or their lane forms, which give the same bits or NaN."""
+    a = 0.5 * h
+    tr = trig(x)
+    k1 = derivative_trig(x, tr, u, p)
+    x2 = _axpy(x, a, k1)
+    k2 = derivative_trig(x2, shift(tr, x2, a * k1[3], a * k1[4], a * k1[5]), u, p)
+    x3 = _axpy(x, a, k2)
+    k3 = derivative_trig(x3, shift(tr, x3, a * k2[3], a * k2[4], a * k2[5]), u, p)
+    x4 = _axpy(x, h, k3)
+    k4 = derivative_trig(x4, shift(tr, x4, h * k3[3], h * k3[4], h * k3[5]), u, p)
+    return _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
+
+
+@hot
+def _lane(row, lane):
+    """Index of (row, lane) in the flat view of a lane group's (rows, LANES) array."""
+    return row * LANES + lane
+
+
+@hot
 def rk4_step(t, x, u, p, h):
     """One classic RK4 step of the plant from t to t + h with u held; returns the new state.
 
     The state is a 12-tuple (an array is accepted too) so that LLVM keeps it in registers: with
     arrays for the stages it must assume they alias and goes through memory (~40 % slower).
-    The sines and cosines of the attitude are evaluated by libm at the step's start only; the
-    stages' angles differ from it by h/2 or h times a rate, and their sines and cosines follow
-    by the addition theorem (`quadctl.plant.model.shifted_trig`, libm again for a large
-    increment). libm's sincos was ~35 % of a control step; this is RK4 all the same, with
-    rounding differences of a few ulp in the stage trigonometry.
+    The sines and cosines of the attitude are `quadctl._vecmath.sincos` (a polynomial; libm
+    beyond 1e5 rad) at the step's start; the stages' follow by the addition theorem
+    (`quadctl.plant.model.shifted_trig`). libm's sincos was ~35 % of a control step. The lane
+    engine evaluates the same formula in SIMD lanes (`rk4_step_lanes`), so that a run gives the
+    same bits in a lane as alone.
     """
-    a = 0.5 * h
-    tr = attitude_trig(x)
-    k1 = derivative_trig(x, tr, u, p)
-    x2 = _axpy(x, a, k1)
-    k2 = derivative_trig(x2, shifted_trig(tr, x2, a * k1[3], a * k1[4], a * k1[5]), u, p)
-    x3 = _axpy(x, a, k2)
-    k3 = derivative_trig(x3, shifted_trig(tr, x3, a * k2[3], a * k2[4], a * k2[5]), u, p)
-    x4 = _axpy(x, h, k3)
-    k4 = derivative_trig(x4, shifted_trig(tr, x4, h * k3[3], h * k3[4], h * k3[5]), u, p)
-    return _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
+    return _rk4(attitude_trig, shifted_trig, x, u, p, h)
+
+
+@hot
+def rk4_step_lanes(t, x, u, p, h):
+    """`rk4_step` without branches or libm calls, for a loop over lanes that LLVM vectorises:
+    the same bits, or NaN where an angle passes `quadctl._vecmath.SINCOS_MAX` or a stage's
+    increment `quadctl.plant.model.SHIFT_MAX` (that lane is then recomputed with `rk4_step`)."""
+    return _rk4(attitude_trig_lanes, shifted_trig_lanes, x, u, p, h)
 
 
 @hot
@@ -113,6 +137,35 @@ def euler_advance(t, x, cmd, wind, p, h):
 
 
 @hot
+def euler_advance_lanes(t, X, XN, CMD, WIND, p, h, n):
+    """`euler_advance` for lanes 0..n-1 (`quadctl.plant.interface`): one loop over the lanes
+    whose body, `rk4_step_lanes`, LLVM compiles to SIMD instructions. The arrays are read
+    through flat views with the constant row length LANES (`_lane`), so that LLVM sees unit
+    strides and needs no overlap checks between the rows of one array (docs/engine.md)."""
+    xs = X.reshape(-1)
+    xn = XN.reshape(-1)
+    cs = CMD.reshape(-1)
+    for i in range(n):
+        x = (xs[_lane(0, i)], xs[_lane(1, i)], xs[_lane(2, i)], xs[_lane(3, i)],
+             xs[_lane(4, i)], xs[_lane(5, i)], xs[_lane(6, i)], xs[_lane(7, i)],
+             xs[_lane(8, i)], xs[_lane(9, i)], xs[_lane(10, i)], xs[_lane(11, i)])
+        u = (cs[_lane(0, i)], cs[_lane(1, i)], cs[_lane(2, i)], cs[_lane(3, i)])
+        x = rk4_step_lanes(t, x, u, p, h)
+        xn[_lane(0, i)] = x[0]
+        xn[_lane(1, i)] = x[1]
+        xn[_lane(2, i)] = x[2]
+        xn[_lane(3, i)] = x[3]
+        xn[_lane(4, i)] = x[4]
+        xn[_lane(5, i)] = x[5]
+        xn[_lane(6, i)] = x[6]
+        xn[_lane(7, i)] = x[7]
+        xn[_lane(8, i)] = x[8]
+        xn[_lane(9, i)] = x[9]
+        xn[_lane(10, i)] = x[10]
+        xn[_lane(11, i)] = x[11]
+
+
+@hot
 def euler_realised(u, cmd, p):
     """The input the true vehicle receives: u scaled by model / true mass and inertia
     (`quadctl.plant.params.input_scales`), as the vector field applies it."""
@@ -136,6 +189,7 @@ PlantParams.state = _as_state
 PlantParams.config = euler_config
 PlantParams.actuate = euler_actuate
 PlantParams.advance = euler_advance
+PlantParams.advance_lanes = euler_advance_lanes
 PlantParams.realised = euler_realised
 PlantParams.ground = euler_ground
 PlantParams.extras = euler_extras

@@ -20,6 +20,13 @@ simulation loop names no plant and each plant's functions are inlined into it:
 ``advance(t, x, cmd, wind, p, h)``
     One integration step of length h from t with cmd and the wind (wx, wy, wz) held; returns the
     new state tuple.
+``advance_lanes(t, X, XN, CMD, WIND, p, h, n)`` (optional)
+    `advance` for lanes 0..n-1 of a lane group (`quadctl.sim.lanes`), structure of arrays:
+    column l of X (n_state, lanes), CMD (4, lanes) and WIND (3, lanes) is lane l's state,
+    command and wind; the new states go to XN. Written so that LLVM vectorises its loop over
+    lanes; a lane it cannot compute exactly as `advance` does must come out non-finite (the
+    engine then recomputes that lane with `advance`). Without it, the engine calls `advance`
+    lane by lane.
 ``realised(u, cmd, p)``
     The input the vehicle receives, in its own normalisation (4 values), for the input metrics.
 ``ground(z, p)``
@@ -51,6 +58,7 @@ class Plant(Params):
     config: ClassVar = None
     actuate: ClassVar = None
     advance: ClassVar = None
+    advance_lanes: ClassVar = None
     realised: ClassVar = None
     ground: ClassVar = None
     extras: ClassVar = None
@@ -122,6 +130,20 @@ def plant_advance(key, t, x, cmd, wind, p, h):
     return _plant(key).advance(t, x, cmd, wind, p, h)
 
 
+def plant_advance_lanes(key, t, X, XN, CMD, WIND, p, h, n):
+    """The plant's `advance_lanes`, or its `advance` lane by lane."""
+    f = _plant(key).advance_lanes
+    if f is not None:
+        f(t, X, XN, CMD, WIND, p, h, n)
+        return
+    cls = _plant(key)
+    for lane in range(n):
+        x = cls.advance(t, cls.state(X[:, lane]), CMD[:, lane],
+                        (WIND[0, lane], WIND[1, lane], WIND[2, lane]), p, h)
+        for i in range(len(x)):
+            XN[i, lane] = x[i]
+
+
 def plant_realised(key, u, cmd, p):
     return _plant(key).realised(u, cmd, p)
 
@@ -186,6 +208,29 @@ def _ol_advance(key, t, x, cmd, wind, p, h):
     def impl(key, t, x, cmd, wind, p, h):
         return f(t, x, cmd, wind, p, h)
     return impl
+
+
+@overload(plant_advance_lanes)
+def _ol_advance_lanes(key, t, X, XN, CMD, WIND, p, h, n):
+    cls = _literal_plant(key)
+    if cls is None:
+        return None
+    if cls.advance_lanes is not None:
+        f = cls.advance_lanes
+
+        def impl(key, t, X, XN, CMD, WIND, p, h, n):
+            f(t, X, XN, CMD, WIND, p, h, n)
+        return impl
+    state = cls.state
+    advance = cls.advance
+
+    def impl_by_lane(key, t, X, XN, CMD, WIND, p, h, n):
+        for lane in range(n):
+            x = advance(t, state(X[:, lane]), CMD[:, lane],
+                        (WIND[0, lane], WIND[1, lane], WIND[2, lane]), p, h)
+            for i in range(len(x)):
+                XN[i, lane] = x[i]
+    return impl_by_lane
 
 
 @overload(plant_realised)

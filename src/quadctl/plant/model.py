@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 from quadctl._jit import hot
+from quadctl._vecmath import sincos, sincos_lanes
 
 from quadctl.plant.params import (
     PP_A, PP_ALLOC, PP_DX, PP_DY, PP_DZ, PP_FMAX, PP_FMIN, PP_G, PP_GE, PP_L, PP_MIX, PP_S1,
@@ -33,29 +34,35 @@ def ground_effect(z, A, z_cg, z0):
 
 @hot
 def attitude_trig(x):
-    """(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi) of the state x."""
-    return (math.sin(x[3]), math.cos(x[3]), math.sin(x[4]), math.cos(x[4]),
-            math.sin(x[5]), math.cos(x[5]))
+    """(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi) of the state x
+    (`quadctl._vecmath.sincos`)."""
+    sph, cph = sincos(x[3])
+    sth, cth = sincos(x[4])
+    sps, cps = sincos(x[5])
+    return (sph, cph, sth, cth, sps, cps)
 
 
-# Largest angle increment for which `shifted_trig` uses the series; beyond it, libm. On
-# |d| <= 1/16 the first omitted terms, d^11/11! of sin d and d^12/12! of cos d - 1, are below
-# 3e-20 relative to the series' values: far under one ulp.
+@hot
+def attitude_trig_lanes(x):
+    """`attitude_trig` for a loop over lanes: the same bits, or NaNs where an angle is beyond
+    `quadctl._vecmath.SINCOS_MAX` (the lane is then recomputed with `attitude_trig`)."""
+    sph, cph = sincos_lanes(x[3])
+    sth, cth = sincos_lanes(x[4])
+    sps, cps = sincos_lanes(x[5])
+    return (sph, cph, sth, cth, sps, cps)
+
+
+# Largest angle increment for which `shifted_trig` uses the series; beyond it, `sincos` of the
+# angle itself. On |d| <= 1/16 the first omitted terms, d^11/11! of sin d and d^12/12! of
+# cos d - 1, are below 3e-20 relative to the series' values: far under one ulp.
 SHIFT_MAX = 0.0625
 
 
 @hot
-def _shift(s0, c0, d, angle):
-    """(sin, cos) of `angle` = a0 + d, from s0 = sin a0, c0 = cos a0 by the addition theorem.
-
-    sin d and cos d - 1 come from their Taylor series (Horner in d^2), written as corrections to
-    s0 and c0 so that nothing cancels; for |d| > SHIFT_MAX (or a non-finite d) libm is called on
-    `angle` itself. Within half an ulp of the exact sin and cos of a0 + d; it agrees with libm on
-    the rounded sum `angle` to a few ulp for |angle| up to about pi (tested), and further out
-    the difference is libm's rounding of a0 + d, not this formula's.
-    """
-    if not abs(d) <= SHIFT_MAX:
-        return math.sin(angle), math.cos(angle)
+def _shift_series(s0, c0, d):
+    """(sin, cos) of a0 + d from s0 = sin a0, c0 = cos a0 by the addition theorem, sin d and
+    cos d - 1 from their Taylor series (Horner in d^2), written as corrections to s0 and c0 so
+    that nothing cancels."""
     d2 = d * d
     sd = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0
                                                              + d2 * (1.0 / 362880.0)))))
@@ -65,12 +72,40 @@ def _shift(s0, c0, d, angle):
 
 
 @hot
+def _shift(s0, c0, d, angle):
+    """(sin, cos) of `angle` = a0 + d: `_shift_series` for |d| <= SHIFT_MAX, else (or for a
+    non-finite d) `sincos(angle)`. Within half an ulp of the exact sin and cos of a0 + d; it
+    agrees with libm on the rounded sum `angle` to a few ulp for |angle| up to about pi
+    (tested), and further out the difference is the rounding of a0 + d, not this formula's."""
+    if not abs(d) <= SHIFT_MAX:
+        return sincos(angle)
+    return _shift_series(s0, c0, d)
+
+
+@hot
+def _shift_lanes(s0, c0, d, angle):
+    """`_shift` without a branch: NaN where |d| > SHIFT_MAX (the lane is recomputed)."""
+    s, c = _shift_series(s0, c0, d)
+    inside = abs(d) <= SHIFT_MAX
+    return (s if inside else math.nan), (c if inside else math.nan)
+
+
+@hot
 def shifted_trig(tr, x, d_phi, d_theta, d_psi):
     """`attitude_trig(x)` for a state x whose angles are those of `tr` plus (d_phi, d_theta,
     d_psi): the RK4 stages, whose angles move by h/2 or h times a rate within a step."""
     sph, cph = _shift(tr[0], tr[1], d_phi, x[3])
     sth, cth = _shift(tr[2], tr[3], d_theta, x[4])
     sps, cps = _shift(tr[4], tr[5], d_psi, x[5])
+    return (sph, cph, sth, cth, sps, cps)
+
+
+@hot
+def shifted_trig_lanes(tr, x, d_phi, d_theta, d_psi):
+    """`shifted_trig` for a loop over lanes: the same bits where the series applies, else NaN."""
+    sph, cph = _shift_lanes(tr[0], tr[1], d_phi, x[3])
+    sth, cth = _shift_lanes(tr[2], tr[3], d_theta, x[4])
+    sps, cps = _shift_lanes(tr[4], tr[5], d_psi, x[5])
     return (sph, cph, sth, cth, sps, cps)
 
 

@@ -1,16 +1,17 @@
 """Batched runs: many missions through the compiled loop, in parallel over runs.
 
-Every run of a batch is one call of `quadctl.sim.kernel.run_mission`, the very compiled function
-`simulate` calls, with the same plant, sensor and controller code; a batch only skips the
-recording (``record=False``) and keeps the kernel's online metrics and final row. Each run draws
-its measurement noise inside the loop from its own ``np.random.default_rng(seed)``, so a batch of
-one gives bit for bit the metrics of ``quadctl.simulate(scenario, seed)``.
+Runs of one scenario (seeds differ) go side by side in lane groups of up to `LANES` runs
+(`quadctl.sim.lanes`: the plants of a group advance together in SIMD lanes); any other run is
+one call of `quadctl.sim.kernel.run_mission`, the very compiled function `simulate` calls. Both
+use the same plant, sensor and controller code and give the same bits; a batch only skips the
+recording and keeps the kernel's online metrics and final row. Each run draws its measurement
+noise from its own ``np.random.default_rng(seed)``, so a batch of one gives bit for bit the
+metrics of ``quadctl.simulate(scenario, seed)``, and so does every run of a larger batch.
 
-`run_mission` releases the GIL, so the runs of a batch go to a pool of threads, one run at a
-time (runs differ in length: a diverged run ends early), on all numba threads by default. A Dask
-worker calls the batch with ``parallel=False``: its own threads give the parallelism. Since every
-run is its own call, runs of a batch may differ in everything: vehicle, sensor, controller kind
-and gains, mission, duration.
+The compiled loops release the GIL, so the tasks of a batch (lane groups and single runs) go to
+a pool of threads, one at a time, on all numba threads by default. A Dask worker calls the
+batch with ``parallel=False``: its own threads give the parallelism. Runs of a batch may differ
+in everything: vehicle, sensor, controller kind and gains, mission, duration.
 
 >>> import quadctl
 >>> from quadctl.sim.batch import run_batch
@@ -33,7 +34,9 @@ import numpy as np
 
 from quadctl import _jit  # noqa: F401  (sets the source-keyed numba cache before any @njit)
 from quadctl.sim import kernel
+from quadctl._jit import LANES
 from quadctl.sim.kernel import N_METRICS, REASONS
+from quadctl.sim.lanes import run_lanes
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,7 +97,8 @@ class BatchCancelled(Exception):
 
 
 def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
-              threads: int | None = None, stop: threading.Event | None = None) -> BatchResult:
+              threads: int | None = None, stop: threading.Event | None = None,
+              lanes: bool = True) -> BatchResult:
     """Simulate many runs with the compiled kernel, recording metrics only.
 
     Parameters
@@ -113,6 +117,9 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
         Set by another thread to abandon the batch: no run starts after it is set, the runs
         under way finish, and `BatchCancelled` is raised. An error or an interrupt inside the
         batch stops it the same way (and is raised as itself).
+    lanes : bool
+        Run the runs of one scenario side by side in lane groups (`quadctl.sim.lanes`; the
+        default); False runs each alone in the scalar loop. The results are the same bits.
 
     Returns
     -------
@@ -152,30 +159,45 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
         rows[i] = rw
         ran[i] = True
 
+    def group(idx):
+        ki = kis[idx[0]]
+        sl = slice(idx[0], idx[-1] + 1)
+        run_group(ki, seeds[sl], status=status[sl], rows=rows[sl], metrics=km[sl],
+                  final_x=fx[sl], final_u=fu[sl], final_int=fi[sl, :max(ki.n_int, 1)])
+        ran[sl] = True
+
+    tasks = _tasks(kis, lanes=lanes)
+
+    def run_task(task):
+        if len(task) == 1:
+            one(task[0])
+        else:
+            group(task)
+
     if stop is None:
         stop = threading.Event()
-    todo = iter(range(n))   # next() on it is atomic under the GIL
+    todo = iter(tasks)   # next() on it is atomic under the GIL
 
     def worker():
-        for i in todo:
+        for task in todo:
             if stop.is_set():
                 return
             try:
-                one(i)
+                run_task(task)
             except BaseException:
                 stop.set()
                 raise
 
-    if parallel and threads > 1 and n > 1:
-        # Each thread takes the next run from the shared iterator: runs of unequal length (a
-        # diverged run ends early) balance themselves, at one Python call per run.
-        with ThreadPoolExecutor(min(threads, n)) as pool:
+    if parallel and threads > 1 and len(tasks) > 1:
+        # Each thread takes the next task (a lane group, or a run) from the shared iterator:
+        # tasks of unequal length (a diverged run ends early) balance themselves.
+        with ThreadPoolExecutor(min(threads, len(tasks))) as pool:
             try:
-                futures = [pool.submit(worker) for _ in range(min(threads, n))]
+                futures = [pool.submit(worker) for _ in range(min(threads, len(tasks)))]
                 for f in futures:
                     f.result()
             except BaseException:
-                stop.set()       # an interrupt (Ctrl-C) here: the threads end their current run
+                stop.set()       # an interrupt (Ctrl-C) here: the threads end their current task
                 raise
     else:
         worker()
@@ -183,6 +205,48 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
         raise BatchCancelled(f"batch stopped before all of its {n} runs had run")
     return BatchResult(scenarios=scenarios, seeds=seeds, status_code=status, rows=rows,
                        kernel_metrics=km, final_x=fx, final_u=fu, final_int=fi)
+
+
+# Smallest lane group worth running in lanes (below it, each run takes the scalar loop; the
+# results are the same bits either way).
+MIN_GROUP = 4
+
+
+def _tasks(kis, *, lanes: bool) -> list[list[int]]:
+    """The batch cut into tasks: runs in a row that share one scenario's kernel inputs, in
+    groups of up to LANES (`quadctl.sim.lanes`), and every other run alone."""
+    tasks: list[list[int]] = []
+    i = 0
+    while i < len(kis):
+        j = i + 1
+        while lanes and j < len(kis) and kis[j] is kis[i] and j - i < LANES:
+            j += 1
+        if j - i >= MIN_GROUP:
+            tasks.append(list(range(i, j)))
+        else:
+            tasks.extend([k] for k in range(i, j))
+        i = j
+    return tasks
+
+
+def run_group(ki, seeds, *, status, rows, metrics, final_x, final_u, final_int):
+    """Runs of one scenario's kernel inputs `ki` (one per seed, at most LANES) side by side in
+    one lane group (`quadctl.sim.lanes.run_lanes`); results into the given arrays, as
+    `quadctl.sim.engine.run_kernel` gives them run by run."""
+    from quadctl.sim.engine import wind_generator
+
+    n = len(seeds)
+    if not 1 <= n <= LANES:
+        raise ValueError(f"a lane group holds 1 to {LANES} runs, not {n}")
+    rngs = [np.random.default_rng(int(s)) for s in seeds]
+    winds = [wind_generator(int(s)) for s in seeds]
+    # The tuples have LANES entries (their length is part of the compiled type): the padding
+    # lanes are never run, so they may share the first run's generators.
+    rngs += [rngs[0]] * (LANES - n)
+    winds += [winds[0]] * (LANES - n)
+    run_lanes(ki.plant_key, ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p,
+              tuple(rngs), tuple(winds), ki.wind_p, ki.ctrl_key, ki.ctrl_p, ki.ctrl_s0,
+              ki.n_work, ki.sim_p, n, status, rows, metrics, final_x, final_u, final_int)
 
 
 def _inputs(scenarios):

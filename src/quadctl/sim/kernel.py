@@ -135,9 +135,17 @@ def metrics_init(m):
 @hot
 def observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p, rng, s_sens, e, y, r,
             sim_p):
-    """Row k's termination check on the true state x, its reference r(t) and measurement y
-    (noise drawn from `rng`). Returns the status (STATUS_COMPLETED to go on)."""
-    t = k * (sim_p[SP_NSUB] * sim_p[SP_DT])
+    """Row k's reference r(t), termination check on the true state x and measurement y (noise
+    drawn from `rng`). Returns the status (STATUS_COMPLETED to go on)."""
+    reference_at(k * (sim_p[SP_NSUB] * sim_p[SP_DT]), waypoints, knots, psi_d, r)
+    return sense(plant_key, k, x, plant_p, sensor_p, rng, s_sens, e, y, r, sim_p)
+
+
+@hot
+def sense(plant_key, k, x, plant_p, sensor_p, rng, s_sens, e, y, r, sim_p):
+    """`observe` with the reference r of row k given (the lanes of a group share it): the
+    termination check on the true state x, then the measurement y (noise drawn from `rng`).
+    Returns the status (STATUS_COMPLETED to go on)."""
     c = plant_config(plant_key, x, plant_p)
     status = STATUS_COMPLETED
     finite = True
@@ -148,7 +156,6 @@ def observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p, rng, s_
         status = STATUS_NONFINITE_STATE
     elif abs(c[3]) >= 0.5 * math.pi or abs(c[4]) >= 0.5 * math.pi:
         status = STATUS_ATTITUDE
-    reference_at(t, waypoints, knots, psi_d, r)
     ex = c[0] - r[0]
     ey = c[1] - r[1]
     ez = c[2] - r[2]

@@ -1,0 +1,99 @@
+"""The vectorisable sine and cosine (`quadctl._vecmath`) against libm, over their whole range."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+from numba import njit
+
+from quadctl._jit import ERROR_MODEL
+from quadctl._vecmath import SINCOS_MAX, sincos, sincos_lanes
+
+ULP1 = np.finfo(float).eps          # one ulp of 1.0
+
+
+@njit(error_model=ERROR_MODEL)
+def _table(xs, lanes):
+    out = np.empty((2, xs.size))
+    for i in range(xs.size):
+        if lanes:
+            out[0, i], out[1, i] = sincos_lanes(xs[i])
+        else:
+            out[0, i], out[1, i] = sincos(xs[i])
+    return out
+
+
+def _points(rng):
+    """Random angles over the whole range, dense near 0, and next to multiples of pi/2 (where
+    the reduction cancels most)."""
+    k = rng.integers(-int(SINCOS_MAX / (math.pi / 2)), int(SINCOS_MAX / (math.pi / 2)), 20000)
+    near = k * (math.pi / 2) + rng.uniform(-1e-6, 1e-6, k.size)
+    return np.concatenate([
+        rng.uniform(-SINCOS_MAX, SINCOS_MAX, 100000),
+        rng.uniform(-4.0, 4.0, 100000),
+        rng.normal(0.0, 1e-3, 10000),
+        near,
+        np.array([0.0, -0.0, math.pi, -math.pi, math.pi / 2, SINCOS_MAX, -SINCOS_MAX]),
+    ])
+
+
+def test_sincos_is_libm_to_an_ulp_over_its_range():
+    xs = _points(np.random.default_rng(3))
+    got = _table(xs, False)
+    err = np.abs(got - np.vstack([np.sin(xs), np.cos(xs)]))
+    # Absolute error below 2 ulp of 1 (libm is itself correctly rounded to within an ulp).
+    assert err.max() <= 2 * ULP1, err.max()
+    small = np.abs(xs) <= 4.0
+    assert err[:, small].max() <= ULP1
+    # Near zero, the relative error of sin is an ulp too.
+    tiny = (np.abs(xs) < 1e-2) & (xs != 0)
+    rel = np.abs(got[0, tiny] - np.sin(xs[tiny])) / np.abs(np.sin(xs[tiny]))
+    assert rel.max() <= ULP1
+
+
+def test_outside_its_range_sincos_is_libm_and_the_lane_form_nan():
+    xs = np.array([SINCOS_MAX * (1 + 1e-12), -2e5, 1e9, 1e300, np.inf, -np.inf, np.nan])
+    got = _table(xs, False)
+    with np.errstate(invalid="ignore"):
+        libm = np.vstack([np.sin(xs), np.cos(xs)])
+    assert np.array_equal(got, libm, equal_nan=True)
+    assert np.isnan(_table(xs, True)).all()
+
+
+def test_lane_form_is_the_same_bits_inside_the_range():
+    xs = _points(np.random.default_rng(4))
+    assert np.array_equal(_table(xs, True), _table(xs, False))
+
+
+def test_compiled_is_its_own_python_source():
+    xs = _points(np.random.default_rng(5))[::50]
+    py = np.array([_py_sincos(x) for x in xs]).T
+    assert np.array_equal(_table(xs, False), py)
+
+
+def _py_sincos(x):
+    from quadctl import _vecmath
+
+    if abs(x) <= SINCOS_MAX:
+        return _vecmath._sincos_reduced.py_func(x)
+    return math.sin(x), math.cos(x)
+
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="pure Python: nothing is compiled")
+def test_a_loop_over_lanes_of_it_is_vectorised():
+    """The point of the formula: LLVM turns a loop of it into packed SIMD instructions."""
+    @njit(error_model=ERROR_MODEL)
+    def loop(xs, s, c):
+        for i in range(xs.size):
+            s[i], c[i] = sincos_lanes(xs[i])
+
+    xs = np.linspace(-3, 3, 64)
+    s, c = np.empty(64), np.empty(64)
+    loop(xs, s, c)
+    asm = next(iter(loop.inspect_asm().values()))
+    # Packed multiplies and a packed floor (vroundpd; vrndscalepd with AVX-512).
+    assert "mulpd" in asm and ("roundpd" in asm or "rndscalepd" in asm)
+    assert np.array_equal(np.vstack([s, c]), _table(xs, True))

@@ -22,6 +22,13 @@ subclass of `Controller`, whose fields are the keys of a scenario's ``[controlle
 ``uses_rotation``
     True if its step reads the rotation matrix and body rates (`Y_R`, `Y_OMEGA`); they are then
     computed from the measured angles and rates at every step.
+``step_lanes`` (optional)
+    ``step_lanes(cp, CS, t, Y, r, U, INT, W, n)``: `step` for lanes 0..n-1 of a lane group
+    (`quadctl.sim.lanes`), structure of arrays: column l of CS, Y, U, INT, W (each with
+    `quadctl._jit.LANES` columns) is lane l's state, measurement, output, internals and work;
+    `r` is shared. Written so that LLVM vectorises its loop over lanes, and giving `step`'s bits;
+    a lane it cannot compute so must come out with a non-finite u (the engine then takes that
+    lane's step with `step`). Without it, the engine calls `step` lane by lane.
 
 The engine never names a concrete controller: it compiles its loop once per controller class
 (specialised on `kernel_key`, so a user's step is inlined like ours) and caches it on disk.
@@ -104,6 +111,7 @@ class Controller(Params):
         return kind if cls.source in ("builtin", "entry point") else cls.spec
 
     step: ClassVar = None
+    step_lanes: ClassVar = None
     internals: ClassVar[tuple] = ()
     uses_rotation: ClassVar[bool] = False
     work_size: ClassVar[int] = DEFAULT_WORK_SIZE

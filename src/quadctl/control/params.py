@@ -139,6 +139,7 @@ class SMCParams(Controller):
     literal37: bool = False
 
     step: ClassVar = sm.smc_step
+    step_lanes: ClassVar = sm.smc_step_lanes
     internals: ClassVar[tuple] = sm.SM_INTERNALS
 
     @property

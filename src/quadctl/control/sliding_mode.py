@@ -32,7 +32,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from quadctl._jit import hot
+from quadctl._jit import LANES, hot
+from quadctl._vecmath import sincos, sincos_lanes
 from scipy.linalg import expm
 
 SIGMA_LINEAR = 0
@@ -87,7 +88,8 @@ def command_filter(omega_f: float, T: float) -> tuple[np.ndarray, np.ndarray]:
 
 @hot
 def switching(s, mode, Phi):
-    """sigma(S): S itself (the paper's simulation), sign(S), or the boundary layer sat(S/Phi)."""
+    """sigma(S): S itself (the paper's simulation), sign(S), or the boundary layer sat(S/Phi);
+    `mode` is one of SIGMA_MODES (an int or the float of one)."""
     if mode == SIGMA_LINEAR:
         return s
     if mode == SIGMA_SIGN:
@@ -124,9 +126,20 @@ def _row(q, dq, qd, dqd, ddqd, k, c, mode, Phi):
 
 
 @hot
-def smc_step(cp, cs, t, y, r, u, internals, work):
-    """One control step of the (adaptive) sliding mode law (28), (31), (33)-(37)."""
-    mode = int(cp[SM_SIGMA])
+def _clip(v, lo, hi):
+    """v clipped to [lo, hi] (a NaN stays NaN)."""
+    return lo if v < lo else (hi if v > hi else v)
+
+
+@hot
+def smc_law(cp, cs, y, r, cos_pt):
+    """One control step of the (adaptive) sliding mode law (28), (31), (33)-(37) on values:
+    `cs` the state (N_SM_STATE), `y` the measurement's first 12 and `r` the reference (N_REF)
+    as tuples; `cos_pt` is cos(phi) cos(theta) of the measured angles (the exact G^-1).
+    Returns (u, internals, next state) as tuples. `smc_step` and `smc_step_lanes` are this law
+    on arrays, for one vehicle and for the lanes of a group: the same bits."""
+    mode = cp[SM_SIGMA]    # compared as a float: an integer compare chain becomes a `switch`,
+                           # which LLVM's loop vectoriser does not take
     Phi = cp[SM_PHI]
     amax = cp[SM_ANGLE_MAX]
     # Outer loop (36)-(37), (37) with its sign corrected unless literal37 is set.
@@ -135,10 +148,8 @@ def smc_step(cp, cs, t, y, r, u, internals, work):
     dex = y[6] - r[3]
     dey = y[7] - r[4]
     phi_c = _sat(dey + cp[SM_KPHI] * ey, amax)
-    if cp[SM_LIT37] != 0.0:
-        theta_c = _sat(dex + cp[SM_KTHETA] * ex, amax)
-    else:
-        theta_c = _sat(-(dex + cp[SM_KTHETA] * ex), amax)
+    v37 = dex + cp[SM_KTHETA] * ex
+    theta_c = _sat(v37 if cp[SM_LIT37] != 0.0 else -v37, amax)
     # Command filter: current output and its derivatives.
     wf = cp[SM_WF]
     phi_d = cs[SM_S_PHID]
@@ -147,9 +158,7 @@ def smc_step(cp, cs, t, y, r, u, internals, work):
     dtheta_d = cs[SM_S_THETAD + 1]
     ddphi_d = wf * wf * (phi_c - phi_d) - 2.0 * wf * dphi_d
     ddtheta_d = wf * wf * (theta_c - theta_d) - 2.0 * wf * dtheta_d
-    # Surface (28) and bracket of (31) for the six rows, on local values (kept in registers: the
-    # controller sits on the loop's critical path x -> y -> u -> x, and a round trip through a
-    # scratch array that LLVM must assume aliases `internals` costs latency). `work` is unused.
+    # Surface (28) and bracket of (31) for the six rows.
     s1, b1 = _row(y[0], y[6], r[0], r[3], r[6], cp[SM_K], cp[SM_C], mode, Phi)
     s2, b2 = _row(y[1], y[7], r[1], r[4], r[7], cp[SM_K + 1], cp[SM_C + 1], mode, Phi)
     s3, b3 = _row(y[2], y[8], r[2], r[5], r[8], cp[SM_K + 2], cp[SM_C + 2], mode, Phi)
@@ -164,48 +173,116 @@ def smc_step(cp, cs, t, y, r, u, internals, work):
     b2 += u6_hat
     b3 += cp[SM_G] - gr_hat
     # U = G^-1 r, (31).
-    if cp[SM_EXACT] != 0.0:
-        u1 = b3 / (math.cos(y[3]) * math.cos(y[4]))
-    else:
-        u1 = b3
-    if u1 < cp[SM_U1MIN]:
-        u1 = cp[SM_U1MIN]
-    elif u1 > cp[SM_U1MAX]:
-        u1 = cp[SM_U1MAX]
-    u[0] = u1
-    u[1] = b4 / cp[SM_L]
-    u[2] = b5 / cp[SM_L]
-    u[3] = b6
-    internals[0] = s1
-    internals[1] = s2
-    internals[2] = s3
-    internals[3] = s4
-    internals[4] = s5
-    internals[5] = s6
-    internals[6] = b1
-    internals[7] = b2
-    internals[8] = u5_hat
-    internals[9] = u6_hat
-    internals[10] = gr_hat
-    internals[11] = phi_d
-    internals[12] = theta_d
-    internals[13] = phi_c
-    internals[14] = theta_c
-    internals[15] = dphi_d
-    internals[16] = dtheta_d
-    # Adaptation (33)-(34), explicit Euler at the control rate.
+    u1 = _clip(b3 / cos_pt if cp[SM_EXACT] != 0.0 else b3, cp[SM_U1MIN], cp[SM_U1MAX])
+    u = (u1, b4 / cp[SM_L], b5 / cp[SM_L], b6)
+    internals = (s1, s2, s3, s4, s5, s6, b1, b2, u5_hat, u6_hat, gr_hat, phi_d, theta_d, phi_c,
+                 theta_c, dphi_d, dtheta_d)
+    # Adaptation (33)-(34), explicit Euler at the control rate; the command filters advanced
+    # exactly over one period with the command held.
     T = cp[SM_T]
-    cs[SM_S_U5] = u5_hat - cp[SM_GAMMA1] * s1 * T
-    cs[SM_S_U6] = u6_hat - cp[SM_GAMMA2] * s2 * T
-    cs[SM_S_GR] = gr_hat + cp[SM_OMEGA] * s3 * T
-    # Advance the command filters exactly over one period with the command held.
     a00 = cp[SM_AD]
     a01 = cp[SM_AD + 1]
     a10 = cp[SM_AD + 2]
     a11 = cp[SM_AD + 3]
-    b0 = cp[SM_BD]
-    b1 = cp[SM_BD + 1]
-    cs[SM_S_PHID] = a00 * phi_d + a01 * dphi_d + b0 * phi_c
-    cs[SM_S_PHID + 1] = a10 * phi_d + a11 * dphi_d + b1 * phi_c
-    cs[SM_S_THETAD] = a00 * theta_d + a01 * dtheta_d + b0 * theta_c
-    cs[SM_S_THETAD + 1] = a10 * theta_d + a11 * dtheta_d + b1 * theta_c
+    f0 = cp[SM_BD]
+    f1 = cp[SM_BD + 1]
+    state = (u5_hat - cp[SM_GAMMA1] * s1 * T,
+             u6_hat - cp[SM_GAMMA2] * s2 * T,
+             gr_hat + cp[SM_OMEGA] * s3 * T,
+             a00 * phi_d + a01 * dphi_d + f0 * phi_c,
+             a10 * phi_d + a11 * dphi_d + f1 * phi_c,
+             a00 * theta_d + a01 * dtheta_d + f0 * theta_c,
+             a10 * theta_d + a11 * dtheta_d + f1 * theta_c)
+    return u, internals, state
+
+
+@hot
+def smc_step(cp, cs, t, y, r, u, internals, work):
+    """One control step of the (adaptive) sliding mode law (28), (31), (33)-(37): `smc_law` on
+    the arrays of one vehicle (`quadctl.control.interface`). `work` is unused."""
+    yt = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11])
+    rt = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
+          r[13], r[14], r[15], r[16], r[17])
+    st = (cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6])
+    c = sincos(y[3])[1] * sincos(y[4])[1]
+    uu, it, st = smc_law(cp, st, yt, rt, c)
+    _store(u, uu)
+    _store(internals, it)
+    _store(cs, st)
+
+
+@hot
+def _store(a, v):
+    """a[:len(v)] = the tuple v."""
+    for i in range(len(v)):
+        a[i] = v[i]
+
+
+@hot
+def _lane(row, lane):
+    """Index of (row, lane) in the flat view of a lane group's (rows, LANES) array."""
+    return row * LANES + lane
+
+
+@hot
+def _put_state(flat, lane, v):
+    """Column `lane` of a lane group's (N_SM_STATE, LANES) array (its flat view) <- v, with
+    constant indices (a loop over a tuple would index it with a `switch`, which LLVM's loop
+    vectoriser does not take)."""
+    flat[_lane(0, lane)] = v[0]
+    flat[_lane(1, lane)] = v[1]
+    flat[_lane(2, lane)] = v[2]
+    flat[_lane(3, lane)] = v[3]
+    flat[_lane(4, lane)] = v[4]
+    flat[_lane(5, lane)] = v[5]
+    flat[_lane(6, lane)] = v[6]
+
+
+@hot
+def _put_internals(flat, lane, v):
+    """Column `lane` of a lane group's (17, LANES) internals (flat view) <- v."""
+    flat[_lane(0, lane)] = v[0]
+    flat[_lane(1, lane)] = v[1]
+    flat[_lane(2, lane)] = v[2]
+    flat[_lane(3, lane)] = v[3]
+    flat[_lane(4, lane)] = v[4]
+    flat[_lane(5, lane)] = v[5]
+    flat[_lane(6, lane)] = v[6]
+    flat[_lane(7, lane)] = v[7]
+    flat[_lane(8, lane)] = v[8]
+    flat[_lane(9, lane)] = v[9]
+    flat[_lane(10, lane)] = v[10]
+    flat[_lane(11, lane)] = v[11]
+    flat[_lane(12, lane)] = v[12]
+    flat[_lane(13, lane)] = v[13]
+    flat[_lane(14, lane)] = v[14]
+    flat[_lane(15, lane)] = v[15]
+    flat[_lane(16, lane)] = v[16]
+
+
+@hot
+def smc_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
+    """`smc_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`): column l of
+    CS, Y, U, INT is lane l's; one loop over the lanes that LLVM vectorises. A lane whose
+    measured roll or pitch is beyond `quadctl._vecmath.SINCOS_MAX` gets a NaN u1 (the engine
+    then takes that lane's step with `smc_step`)."""
+    rt = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
+          r[13], r[14], r[15], r[16], r[17])
+    ys = Y.reshape(-1)
+    ss = CS.reshape(-1)
+    us = U.reshape(-1)
+    it = INT.reshape(-1)
+    for i in range(n):
+        yt = (ys[_lane(0, i)], ys[_lane(1, i)], ys[_lane(2, i)], ys[_lane(3, i)],
+              ys[_lane(4, i)], ys[_lane(5, i)], ys[_lane(6, i)], ys[_lane(7, i)],
+              ys[_lane(8, i)], ys[_lane(9, i)], ys[_lane(10, i)], ys[_lane(11, i)])
+        st = (ss[_lane(0, i)], ss[_lane(1, i)], ss[_lane(2, i)], ss[_lane(3, i)],
+              ss[_lane(4, i)], ss[_lane(5, i)], ss[_lane(6, i)])
+        c = sincos_lanes(yt[3])[1] * sincos_lanes(yt[4])[1]
+        uu, iv, st = smc_law(cp, st, yt, rt, c)
+        us[_lane(0, i)] = uu[0]
+        us[_lane(1, i)] = uu[1]
+        us[_lane(2, i)] = uu[2]
+        us[_lane(3, i)] = uu[3]
+        _put_state(ss, i, st)
+        _put_internals(it, i, iv)

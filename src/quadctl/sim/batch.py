@@ -214,12 +214,15 @@ MIN_GROUP = 4
 
 def _tasks(kis, *, lanes: bool) -> list[list[int]]:
     """The batch cut into tasks: runs in a row that share one scenario's kernel inputs, in
-    groups of up to LANES (`quadctl.sim.lanes`), and every other run alone."""
+    groups of up to LANES (`quadctl.sim.lanes`), and every other run alone. Only plants with
+    a lane loop (`advance_lanes`) go in lanes: for the others a group would share no more than
+    the reference."""
     tasks: list[list[int]] = []
     i = 0
     while i < len(kis):
         j = i + 1
-        while lanes and j < len(kis) and kis[j] is kis[i] and j - i < LANES:
+        grouped = lanes and _has_lanes(kis[i])
+        while grouped and j < len(kis) and kis[j] is kis[i] and j - i < LANES:
             j += 1
         if j - i >= MIN_GROUP:
             tasks.append(list(range(i, j)))
@@ -227,6 +230,13 @@ def _tasks(kis, *, lanes: bool) -> list[list[int]]:
             tasks.extend([k] for k in range(i, j))
         i = j
     return tasks
+
+
+def _has_lanes(ki) -> bool:
+    from quadctl.plant.interface import plant_class
+
+    key = getattr(ki, "plant_key", None)
+    return key is None or plant_class(str(key)).advance_lanes is not None
 
 
 def run_group(ki, seeds, *, status, rows, metrics, final_x, final_u, final_int):

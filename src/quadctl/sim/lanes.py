@@ -21,11 +21,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
-from quadctl._jit import ERROR_MODEL, LANES, borrow
+from quadctl._jit import ERROR_MODEL, LANES, borrow, hot
 
 from quadctl.control.interface import N_Y
+from quadctl.control.registry import controller_for_key
 from quadctl.plant.interface import plant_advance, plant_advance_lanes, plant_state
 from quadctl.reference.smoothstep import N_REF, reference_at
 from quadctl.sensors.estimation import N_SENSOR_STATE
@@ -35,6 +37,33 @@ from quadctl.sim.kernel import (
 )
 from quadctl.wind.models import N_WIND_STATE, wind_init
 
+
+
+def controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
+    """The `step_lanes` of the controller whose kernel key is `key`, for lanes 0..n-1; False
+    (and nothing done) if it has none. Compiled, `key` is a literal and this is resolved at
+    compile time."""
+    f = controller_for_key(key).step_lanes
+    if f is None:
+        return False
+    f(cp, CS, t, Y, r, U, INT, W, n)
+    return True
+
+
+@overload(controller_step_lanes)
+def _ol_controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
+    if not isinstance(key, types.StringLiteral):
+        return None
+    f = controller_for_key(key.literal_value).step_lanes
+    if f is None:
+        def none(key, cp, CS, t, Y, r, U, INT, W, n):
+            return False
+        return none
+
+    def impl(key, cp, CS, t, Y, r, U, INT, W, n):
+        f(cp, CS, t, Y, r, U, INT, W, n)
+        return True
+    return impl
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
@@ -73,7 +102,8 @@ def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
            np.zeros((4, LANES)), np.zeros((3, LANES)), np.zeros(N_REF), np.zeros((N_Y, LANES)),
            np.zeros((N_SENSOR_STATE, LANES)), np.zeros((4, LANES)), np.zeros((6, LANES)),
            np.zeros((n_int, LANES)), np.zeros((max(n_work, 1), LANES)),
-           np.zeros((N_WIND_STATE, LANES)), np.ones(n, dtype=np.bool_), empty)
+           np.zeros((N_WIND_STATE, LANES)), np.ones(n, dtype=np.bool_), empty,
+           np.zeros((ctrl_s0.size, LANES)))
     status[:n] = st
     rows[:n] = rw
     metrics[:n] = m
@@ -82,15 +112,25 @@ def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
     final_int[:n] = fi
 
 
+@hot
+def _end(lane, status, t, st, m, active):
+    """Lane `lane` ends at time t with `status` (as `kernel.run_mission` ends a run); returns 1."""
+    st[lane] = status
+    m[lane, M_T_END] = t
+    active[lane] = False
+    return 1
+
+
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
 def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, wind_rngs,
            wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, m, fx, fu, fi, CMD, WIND, r, Y, S,
-           U, E, INT, W, WS, active, empty):
+           U, E, INT, W, WS, active, empty, CS0):
     """The lock-step loop of `run_lanes`, with its scratch arrays passed in by it and borrowed
     (`quadctl._jit.borrow`): structure of arrays, column l of X, XN (state), CMD (the plant's
     command), WIND, Y (measurement), S (sensor state), U (controller output), E (noise), INT,
     W, WS, CS (controller internals, work and state, wind state) for lane l, each with LANES
-    columns; row l of m, fx, fu, fi (metrics, final row) and entry l of st, rw, active."""
+    columns (CS0: the controller states before the step); row l of m, fx, fu, fi (metrics,
+    final row) and entry l of st, rw, active."""
     X = borrow(X)
     XN = borrow(XN)
     rngs = borrow(rngs)
@@ -121,6 +161,8 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
     WS = borrow(WS)
     active = borrow(active)
     empty = borrow(empty)
+    CS0 = borrow(CS0)
+    n_cs = CS.shape[0]
     dt = sim_p[SP_DT]
     n_sub = int(sim_p[SP_NSUB])
     Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
@@ -134,27 +176,47 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
     for k in range(n_ctrl + 1):
         t = k * Tc
         reference_at(t, waypoints, knots, psi_d, r)
+        # The reference is shared; then each lane's termination check and measurement.
         for lane in range(n):
             if not active[lane]:
                 continue
-            x = plant_state(plant_key, X[:, lane])
-            status = sense(plant_key, k, x, plant_p, sensor_p, rngs[lane], S[:, lane],
-                           E[:, lane], Y[:, lane], r, sim_p)
-            if status == STATUS_COMPLETED:
-                controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r, U[:, lane],
-                                INT[:, lane], W[:, lane])
-                wind = draw_wind(k, wind_rngs[lane], wind_p, WS[:, lane], sim_p)
-                status = apply(plant_key, k, x, U[:, lane], CMD[:, lane], wind, plant_p, r,
-                               Y[:, lane], INT[:, lane], sim_p, False, empty, empty, empty,
-                               empty, empty, empty, m[lane], fx[lane], fu[lane], fi[lane])
-                WIND[0, lane] = wind[0]
-                WIND[1, lane] = wind[1]
-                WIND[2, lane] = wind[2]
+            status = sense(plant_key, k, plant_state(plant_key, X[:, lane]), plant_p,
+                           sensor_p, rngs[lane], S[:, lane], E[:, lane], Y[:, lane], r, sim_p)
             if status != STATUS_COMPLETED:
-                st[lane] = status
-                m[lane, M_T_END] = t
-                active[lane] = False
-                n_active -= 1
+                n_active -= _end(lane, status, t, st, m, active)
+        # The controller: in lanes if it has a lane step (a lane it cannot compute comes out
+        # non-finite and takes the scalar step), else lane by lane.
+        for i in range(n_cs):
+            for lane in range(n):
+                CS0[i, lane] = CS[i, lane]
+        if controller_step_lanes(ctrl_key, ctrl_p, CS, t, Y, r, U, INT, W, n):
+            for lane in range(n):
+                if active[lane] and not (math.isfinite(U[0, lane]) and math.isfinite(U[1, lane])
+                                         and math.isfinite(U[2, lane])
+                                         and math.isfinite(U[3, lane])):
+                    for i in range(n_cs):
+                        CS[i, lane] = CS0[i, lane]
+                    controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r,
+                                    U[:, lane], INT[:, lane], W[:, lane])
+        else:
+            for lane in range(n):
+                if active[lane]:
+                    controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r,
+                                    U[:, lane], INT[:, lane], W[:, lane])
+        # The wind, the actuator chain, the metrics.
+        for lane in range(n):
+            if not active[lane]:
+                continue
+            wind = draw_wind(k, wind_rngs[lane], wind_p, WS[:, lane], sim_p)
+            status = apply(plant_key, k, plant_state(plant_key, X[:, lane]), U[:, lane],
+                           CMD[:, lane], wind, plant_p, r, Y[:, lane], INT[:, lane], sim_p,
+                           False, empty, empty, empty, empty, empty, empty, m[lane], fx[lane],
+                           fu[lane], fi[lane])
+            WIND[0, lane] = wind[0]
+            WIND[1, lane] = wind[1]
+            WIND[2, lane] = wind[2]
+            if status != STATUS_COMPLETED:
+                n_active -= _end(lane, status, t, st, m, active)
             else:
                 rw[lane] = k + 1
         if n_active == 0 or k == n_ctrl:

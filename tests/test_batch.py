@@ -127,8 +127,21 @@ def test_an_error_in_one_run_stops_the_batch(monkeypatch):
 
     monkeypatch.setattr(kernel, "run_mission", fake_run_mission)
     with pytest.raises(RuntimeError, match="boom"):
-        batch.run_batch(sc, range(50), threads=2)
+        batch.run_batch(sc, range(50), threads=2, lanes=False)
     assert 3 <= len(calls) <= 5
+
+    # The same for lane groups (`quadctl.sim.lanes`): 1600 runs are 50 groups of 32...
+    groups = []
+
+    def fake_run_lanes(*args):
+        groups.append(args[15])                 # n, the group's lanes
+        time.sleep(0.01)
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(batch, "run_lanes", fake_run_lanes)
+    with pytest.raises(RuntimeError, match="boom"):
+        batch.run_batch(sc, range(50 * 32), threads=2)
+    assert 1 <= len(groups) <= 3                # ...of 50: no group starts after the error
 
 
 def test_stop_event_cancels_the_runs_not_started():

@@ -83,22 +83,24 @@ def _announce_compiles() -> None:
     import numba.core.event as event
 
     from quadctl import _jit
-    from quadctl.sim import kernel
+    from quadctl.sim import kernel, lanes
 
     cache_dir = _jit.cache_dir
 
-    target = kernel.run_mission.py_func
+    targets = {kernel.run_mission.py_func: "simulation kernel",
+               lanes.run_lanes.py_func: "lane kernel (batches)"}
 
     class Notice(event.Listener):
         def on_start(self, ev):
             data = ev.data if isinstance(ev.data, dict) else {}
-            if getattr(data.get("dispatcher"), "py_func", None) is not target:
+            what = targets.get(getattr(data.get("dispatcher"), "py_func", None))
+            if what is None:
                 return
             kind = "?"
             for t in data.get("args") or ():
                 if hasattr(t, "literal_value") and isinstance(t.literal_value, str):
                     kind = t.literal_value.rsplit("@", 1)[0]
-            click.echo(f"quadctl: compiling the simulation kernel for controller '{kind}' once "
+            click.echo(f"quadctl: compiling the {what} for controller '{kind}' once "
                        f"({COMPILE_SECONDS}); cached in {cache_dir()}", err=True)
 
         def on_end(self, ev):
@@ -445,7 +447,8 @@ def warmup_cmd(controllers):
 
     from quadctl import _jit
     from quadctl.control.registry import controller_class, registered_kinds
-    from quadctl.sim import kernel
+    from quadctl.sim import kernel, lanes
+    from quadctl.sim.batch import MIN_GROUP, run_batch
     from quadctl.sim.engine import simulate
 
     kinds = ([k.strip() for k in controllers.split(",") if k.strip()] if controllers
@@ -464,19 +467,24 @@ def warmup_cmd(controllers):
             todo.append((kind, key))
     _announce_compiles()
     click.echo(f"kernel cache: {_jit.cache_dir()}", err=True)
+    def misses():
+        return (sum(kernel.run_mission.stats.cache_misses.values())
+                + sum(lanes.run_lanes.stats.cache_misses.values()))
+
     for kind, _key in todo:
-        before = sum(kernel.run_mission.stats.cache_misses.values())
+        before = misses()
         try:
             sc = load_scenario("paper-fl", {"controller": {"kind": kind}, "sim.duration": 0.01})
         except ScenarioError as exc:
             raise UserError(str(exc)) from None
         t0 = time.perf_counter()
         try:
-            simulate(sc)
+            simulate(sc)                                   # the scalar loop
+            run_batch(sc, range(MIN_GROUP), parallel=False)  # and the lane engine's
         except KeyboardInterrupt:
             raise Interrupted("the kinds compiled so far stay cached") from None
         dt = time.perf_counter() - t0
-        compiled = sum(kernel.run_mission.stats.cache_misses.values()) > before
+        compiled = misses() > before
         click.echo(f"  {kind:12s} {'compiled' if compiled else 'cached  '} {dt:6.1f} s")
 
 

@@ -189,20 +189,18 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
         for i in range(n_cs):
             for lane in range(n):
                 CS0[i, lane] = CS[i, lane]
-        if controller_step_lanes(ctrl_key, ctrl_p, CS, t, Y, r, U, INT, W, n):
-            for lane in range(n):
-                if active[lane] and not (math.isfinite(U[0, lane]) and math.isfinite(U[1, lane])
-                                         and math.isfinite(U[2, lane])
-                                         and math.isfinite(U[3, lane])):
-                    for i in range(n_cs):
-                        CS[i, lane] = CS0[i, lane]
-                    controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r,
-                                    U[:, lane], INT[:, lane], W[:, lane])
-        else:
-            for lane in range(n):
-                if active[lane]:
-                    controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r,
-                                    U[:, lane], INT[:, lane], W[:, lane])
+        in_lanes = controller_step_lanes(ctrl_key, ctrl_p, CS, t, Y, r, U, INT, W, n)
+        for lane in range(n):
+            if not active[lane]:
+                continue
+            if in_lanes:
+                if (math.isfinite(U[0, lane]) and math.isfinite(U[1, lane])
+                        and math.isfinite(U[2, lane]) and math.isfinite(U[3, lane])):
+                    continue
+                for i in range(n_cs):
+                    CS[i, lane] = CS0[i, lane]
+            controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r, U[:, lane],
+                            INT[:, lane], W[:, lane])
         # The wind, the actuator chain, the metrics.
         for lane in range(n):
             if not active[lane]:

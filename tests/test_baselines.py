@@ -7,13 +7,15 @@ against a sympy derivation from R of eq. (1), each closed loop linearised at hov
 differences of the compiled step and the plant over one control period) for its spectral radius,
 the geometric attitude loop against its Lyapunov function, PX4's quaternion attitude error
 against its closed form. The paper's mission is then flown with and without ground effect and
-noise.
+noise. The geometric law's wrench output (kind geometric-wrench) enters a rigid body's actuator
+chain at the allocation, and equals the same wrench entered as u or as rotor thrusts.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -479,3 +481,56 @@ def test_pid_noise_offset_comes_from_the_thrust_floor():
                                                         {"controller.u1_min_g": -10.0}))
     assert reversible.status == "completed"
     assert abs(hold_altitude(reversible)) < 0.03
+
+
+# ---------------------------------------------------------------------------------------------
+# The geometric law's wrench output (kind geometric-wrench) and the actuator chain
+# ---------------------------------------------------------------------------------------------
+
+CHAIN = Path(__file__).resolve().parent / "chain_controllers.py"
+LEVEL = {"mission.start_attitude_deg": [0.0, 0.0, 0.0]}
+
+
+def geometric_run(kind, plant, **overrides):
+    sc = quadctl.load_scenario("paper-geometric", {"plant.kind": plant,
+                                                   "controller": {"kind": kind}, **overrides})
+    return quadctl.simulate(sc)
+
+
+def test_geometric_wrench_flies_the_paper_mission_on_a_rigid_body():
+    """The law's own wrench (thrust and the moment of CDC eq. (16), gyroscopic term included) on
+    the rigid body (paper preset, exact model), from a level start: it lands on the point and
+    tracks within 1 mm with no rotor at a limit. (From the mission's 30 deg start the rotors of
+    the paper preset cannot give the moments the default k_R asks for: 80-90 % of the rows
+    saturate, and either output flips the vehicle within about 1 s.)"""
+    r = geometric_run("geometric-wrench", "rigid-body", **LEVEL)
+    assert r.status == "completed"
+    assert r.metrics["final_position_error_m"] < 1e-6
+    assert r.metrics["max_position_error_m"] < 1e-3
+    assert r.metrics["saturated_fraction"] == 0.0
+    assert type(r.scenario.controller).output == "wrench"
+
+
+@pytest.mark.parametrize("plant, start", [("rigid-body", "level"), ("rigid-body", "30 deg"),
+                                          ("euler", "level")])
+def test_geometric_wrench_path_equals_its_u_and_thrust_paths(plant, start):
+    """The wrench entered at the allocation equals the same wrench converted to the paper's u by
+    the controller's model (tests/chain_controllers.py:GeometricViaU; the chain converts it
+    back) and to rotor thrusts by the inverse allocation (GeometricViaThrusts), up to rounding:
+    over the whole mission from a level start, and over the first 0.5 s from the 30 deg start,
+    where most rows saturate (the thrusts then take the wrench's saturation priority). On the
+    paper's plant the wrench is mapped to u by the same division: the same bits."""
+    overrides = LEVEL if start == "level" else {"sim.duration": 0.5}
+    w = geometric_run("geometric-wrench", plant, **overrides)
+    assert w.status == "completed"
+    if start != "level":
+        assert w.metrics["saturated_fraction"] > 0.5
+    for cls in ("GeometricViaU", "GeometricViaThrusts"):
+        o = geometric_run(f"{CHAIN}:{cls}", plant, **overrides)
+        assert o.status == "completed"
+        if plant == "euler" and cls == "GeometricViaU":
+            assert np.array_equal(o.x, w.x) and np.array_equal(o.u, w.u)
+        assert np.abs(o.x - w.x).max() < 1e-9, cls
+        assert np.abs(o.u - w.u).max() < 1e-8, cls
+        if w.extra is not None:       # the rotor speed commands [rad/s]
+            assert np.abs(o.extra - w.extra).max() < 1e-4, cls

@@ -246,6 +246,12 @@ BAD_MODULES = {
                     "    step: ClassVar = s\n"
                     "    def init(self, model, control_period, x0):\n        return [0.0], []\n",
                     "takes 2 arguments; expected 8"),
+    "bad-output": ("from typing import ClassVar, Literal\nfrom quadctl.control import Controller\n"
+                   "def s(cp, cs, t, y, r, u, internals, work):\n    pass\n"
+                   "class Thing(Controller):\n    kind: Literal['t'] = 't'\n"
+                   "    step: ClassVar = s\n    output: ClassVar = 'moments'\n"
+                   "    def init(self, model, control_period, x0):\n        return [0.0], []\n",
+                   "Thing.output = 'moments'; expected one of 'u', 'wrench', 'thrusts'"),
 }
 
 

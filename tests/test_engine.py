@@ -1,17 +1,20 @@
 """The fixed-step engine (SPEC section 7): RK4 against an independent integrator, its measured
-order, reproducibility under a seed, termination, and the saved result with its metrics."""
+order, reproducibility under a seed, termination, the saved result with its metrics, and the
+computation delay (closed form, a shifted controller, the FL loop's delay margin)."""
 
 from __future__ import annotations
 
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 import quadctl
+from quadctl.experiments.loader import ScenarioError
 from quadctl.plant import PlantParams, f, ground_effect
 from quadctl.sensors import draw_noise
 from quadctl.sim.kernel import rk4_step
@@ -278,3 +281,128 @@ def test_compiled_loop_equals_the_same_code_uncompiled():
                          check=True).stdout.split()
     r = quadctl.simulate(sc, seed=4)
     assert [float.fromhex(v) for v in out] == list(r.x[-1]) + list(r.u[-1])
+
+
+# --- computation delay (sim.delay_steps) -----------------------------------------------------
+
+OPEN_LOOP = f"{Path(__file__).resolve().parent / 'chain_controllers.py'}:OpenLoop"
+LEVEL = {"mission.start_attitude_deg": [0.0, 0.0, 0.0], "sim.duration": 1.0}
+
+
+def open_loop(delay=0, plant="euler", **law):
+    """paper-fl's vehicle flown open loop by tests/chain_controllers.py:OpenLoop."""
+    return quadctl.load_scenario("paper-fl", {
+        **LEVEL, "plant.kind": plant, "sim.delay_steps": delay,
+        "controller": {"kind": OPEN_LOOP, **law}})
+
+
+def test_delay_default_is_none():
+    assert quadctl.load_scenario("paper-fl").sim.delay_steps == 0
+
+
+def test_delayed_constant_thrust_climbs_from_n_periods_on_in_closed_form():
+    """u = (g + a, 0, 0, 0) from level rest: z = z0 + a (t - n T)^2 / 2 after the delay, hover
+    before it (the hover input of the model); RK4 integrates the quadratic exactly."""
+    a, n = 0.5, 37
+    for delay in (0, n):
+        sc = open_loop(delay, a=a)
+        r = quadctl.simulate(sc)
+        T = sc.sim.control_period
+        z0 = sc.mission.start[2]
+        tau = np.maximum(r.t - delay * T, 0.0)
+        np.testing.assert_allclose(r.x[:, 2], z0 + 0.5 * a * tau ** 2, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(r.x[:, [0, 1, 3, 4, 5]], np.tile(
+            np.r_[sc.mission.start[:2], 0.0, 0.0, 0.0], (len(r.t), 1)), rtol=0, atol=1e-12)
+        # The recorded input is what reaches the actuators: hover, then the command.
+        assert np.array_equal(r.u[:delay], np.tile([G, 0.0, 0.0, 0.0], (delay, 1)))
+        assert np.array_equal(r.u[delay:], np.tile([G + a, 0.0, 0.0, 0.0],
+                                                   (len(r.t) - delay, 1)))
+
+
+@pytest.mark.parametrize("plant", ["euler", "rigid-body"])
+def test_delay_of_n_is_the_controller_shifted_by_n(plant):
+    """A delay of n control periods gives, bit for bit, the run of a controller whose output is
+    shifted by n periods (the hover input before), on both plants (motor lag and saturation
+    included on the rigid body)."""
+    law = {"a": 0.3, "b": 0.8, "c": 0.2, "w": 7.0}
+    n = 13
+    delayed = quadctl.simulate(open_loop(n, plant, **law))
+    shifted = quadctl.simulate(open_loop(0, plant, shift=n, **law))
+    assert delayed.status == shifted.status == "completed"
+    for name in ("x", "u", "measurement", "extra"):
+        a, b = getattr(delayed, name), getattr(shifted, name)
+        if a is not None:
+            assert np.array_equal(a, b), name
+    assert np.abs(delayed.x[:, 3:5]).max() > 0.01        # the law does tilt the vehicle
+
+
+class _OpenLoopPython:
+    """tests/chain_controllers.py:OpenLoop in plain Python (the uncompiled loop's delay)."""
+
+    def __init__(self, **law):
+        self.law = law
+
+    def reset(self, *, model, control_period, x0):
+        self.g, self.T = model.g, control_period
+
+    def step(self, t, y, r):
+        a, b, c, w = (self.law[k] for k in "abcw")
+        wt = w * (round(t / self.T) * self.T)
+        return [self.g + a, b * math.sin(wt), b * (math.cos(wt) - 1.0), c * math.sin(2.0 * wt)]
+
+
+def test_delay_in_the_python_controller_loop():
+    law = {"a": 0.3, "b": 0.8, "c": 0.2, "w": 7.0}
+    sc = open_loop(9, **law)
+    a = quadctl.simulate(sc)
+    b = quadctl.simulate(sc, controller=_OpenLoopPython(**law))
+    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-12)
+
+
+def fl_delay_margin(T):
+    """The longest delay n (control periods) that the FL loops stand, from the LQR design: each
+    outer loop is x^(4) = v(t - tau) with v = -k (e, e', e'', e^(3)), loop gain L(s) =
+    e^{-s tau} (k0 + k1 s + k2 s^2 + k3 s^3) / s^4; stable while tau < PM / omega_c, with the
+    zero-order hold adding T/2 to the n T of the delay (the yaw loop, PD (25), has more margin).
+    """
+    from scipy.optimize import brentq
+
+    from quadctl.control.lqr import fl_gains
+
+    k = fl_gains()
+    def L(w):
+        return np.polyval(k[::-1], 1j * w) / (1j * w) ** 4
+    wc = brentq(lambda w: abs(L(w)) - 1.0, 1e-2, 1e3)
+    tau = (math.pi + np.angle(L(wc))) / wc
+    return math.floor((tau - 0.5 * T) / T), tau
+
+
+def test_delayed_fl_is_less_damped_and_diverges_beyond_its_delay_margin():
+    """paper-fl at 1 kHz with a delay of n ms: the residual oscillation of the landing grows with
+    n; at n = 99 it is barely damped, at 100 it no longer decays, from 101 on the run diverges:
+    the delay margin of the LQR design (99.7 ms, of which the hold takes 0.5 ms)."""
+    n_max, tau = fl_delay_margin(1e-3)
+    assert n_max == 99 and tau == pytest.approx(0.0997, abs=5e-5)
+    amplitude, decay = {}, {}
+    for n in (0, 50, 90, 99, 100):
+        r = quadctl.simulate(quadctl.load_scenario("paper-fl", {"sim.delay_steps": n}))
+        assert r.status == "completed", n
+        err = np.linalg.norm(r.x[:, :3] - r.reference[:, :3], axis=1)
+        amplitude[n] = err[(r.t >= 31.0) & (r.t < 35.0)].max()     # after the landing
+        decay[n] = err[r.t >= 40.0].max() / amplitude[n]
+    assert amplitude[0] < amplitude[50] < amplitude[90] < amplitude[99] < amplitude[100]
+    assert decay[90] < 0.1 < 0.5 < decay[99] < 1.0 < decay[100]
+    for n in (101, 110):
+        r = quadctl.simulate(quadctl.load_scenario("paper-fl", {"sim.delay_steps": n}))
+        assert r.status == "diverged", n
+
+
+@pytest.mark.parametrize("value, says", [
+    (-1, "greater than or equal to 0"), (1.5, "expected an integer"), (2.0, "expected an integer"),
+    ("2", "not a string"), (True, "not a boolean"), (100_001, "less than or equal to 100000")])
+def test_bad_delay_is_refused_in_one_line(value, says):
+    with pytest.raises(ScenarioError) as info:
+        quadctl.load_scenario("paper-fl", {"sim.delay_steps": value})
+    msg = str(info.value)
+    assert "sim.delay_steps" in msg and says in msg and "\n" not in msg

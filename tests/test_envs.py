@@ -60,6 +60,30 @@ def test_asmc_policy_flies_the_trajectory_of_simulate_bit_for_bit(sc):
     assert info["metrics"]["rms_error_z_m"] == r.metrics["rms_error_z_m"]
 
 
+def test_a_delayed_policy_flies_the_delayed_trajectory_of_simulate_bit_for_bit():
+    """With sim.delay_steps = 3 the environment delays the action's u as the engine's loop
+    delays a controller's (the hover input before the first one arrives)."""
+    sc = quadctl.load_scenario(NAME, {**SHORT, "sim.delay_steps": 3})
+    r = quadctl.simulate(sc, seed=3)
+    env = qe.QuadrotorEnv(sc, action="u", record=True)
+    fly(env, qe.controller_policy(sc), 3)
+    e = env.result()
+    assert np.array_equal(e.x, r.x) and np.array_equal(e.measurement, r.measurement)
+    assert np.array_equal(e.u[:-1], r.u[:-1])
+    assert np.array_equal(r.u[:3], np.tile([sc.model.g, 0.0, 0.0, 0.0], (3, 1)))
+    assert not np.array_equal(r.x, quadctl.simulate(quadctl.load_scenario(NAME, SHORT),
+                                                    seed=3).x)
+
+
+def test_what_the_environments_cannot_take_is_refused_in_one_line():
+    """A delay beyond what the environment holds, and a controller policy whose controller
+    outputs a wrench (the env's action is the paper's u)."""
+    with pytest.raises(qe.EnvError, match=r"sim.delay_steps = 17: .* at most 16 control"):
+        qe.QuadrotorEnv(quadctl.load_scenario(NAME, {**SHORT, "sim.delay_steps": 17}))
+    with pytest.raises(qe.EnvError, match="'geometric-wrench' outputs 'wrench'"):
+        qe.controller_policy("geometric-wrench")
+
+
 def test_the_controller_policy_of_a_kind_is_its_defaults(sc):
     env = qe.QuadrotorEnv(sc)
     a = fly(env, qe.controller_policy("asmc"), 5)

@@ -585,6 +585,114 @@ def test_saturation_priority(name):
     np.testing.assert_allclose(got[1:], 0.0, atol=1e-12 * T_hi)
 
 
+def _in_model_units(w, model):
+    """A wrench as the paper's u of the model: the inverse of paper_input_to_wrench."""
+    return np.array([w[0] / model.mass, w[1] / (model.J1 * model.l),
+                     w[2] / (model.J2 * model.l), w[3] / model.J3])
+
+
+def test_chain_entered_with_a_wrench_or_rotor_thrusts():
+    """A controller's wrench enters the rigid body's chain at the saturation, its rotor thrusts
+    after it: the wrench gives the speed commands of its u through the model, realisable thrusts
+    are commanded exactly, others take the wrench's saturation priority; the array is replaced
+    by the realised wrench in the model's u in every case (here a model that is not the
+    vehicle, and wrenches of which about half saturate)."""
+    from quadctl.plant.params import ModelParams
+    from quadctl.plant.rigid_body_plant import (
+        RigidBodyPlant, rb_actuate, rb_actuate_thrusts, rb_actuate_wrench,
+    )
+
+    model = ModelParams(mass=2.7, J1=2.2, J2=1.9, J3=3.1, l=1.05)
+    plant = RigidBodyPlant()
+    p = plant.to_array(model)
+    lo, hi = plant.thrust_range()
+    x = np.zeros(N_RB_STATE)
+    rng = np.random.default_rng(11)
+    in_range = 0
+    for _ in range(200):
+        w = np.array([rng.uniform(0.3, 2.0) * plant.mass * plant.g, *rng.normal(0.0, 6.0, 2),
+                      rng.normal(0.0, 0.8)])
+        u, wr, cu, cw = _in_model_units(w, model), w.copy(), np.zeros(4), np.zeros(4)
+        out_u = rb_actuate(u, x, p, cu)
+        out_w = rb_actuate_wrench(wr, x, p, cw)
+        # (speeds to 1e-3 rad/s: a rotor at zero thrust has the root of a rounding error)
+        np.testing.assert_allclose(cw, cu, rtol=1e-12, atol=1e-3)
+        np.testing.assert_allclose(wr, u, rtol=1e-12, atol=1e-12)
+        assert out_w[0] == pytest.approx(out_u[0], rel=1e-12)
+        fs = np.array(saturate_thrusts(*w, p))
+        if np.all(np.minimum(fs - lo, hi - fs) > 1e-9 * hi):   # (not at a limit by rounding)
+            assert not out_w[1] and not out_u[1]
+        f = np.array(wrench_to_thrusts(*w, p))
+        ft, ct = f.copy(), np.zeros(4)
+        rb_actuate_thrusts(ft, x, p, ct)
+        if np.all((f >= lo) & (f <= hi)):
+            in_range += 1
+            assert np.array_equal(ct, thrusts_to_speeds(*f, p))
+            np.testing.assert_allclose(_in_model_units(thrusts_to_wrench(*f, p), model), ft,
+                                       rtol=1e-14)
+        else:
+            np.testing.assert_allclose(ct, cw, rtol=1e-9, atol=1e-3)
+        np.testing.assert_allclose(ft, wr, rtol=1e-9, atol=1e-9)
+    assert 40 < in_range < 160, in_range
+
+
+def test_paper_plant_takes_a_wrench_and_rotor_thrusts_through_the_model():
+    """On the paper's plant a wrench is u = (T / m, Mx / (J1 l), My / (J2 l), Mz / J3) of the
+    controller's model, rotor thrusts are u = ALLOC F of eq. (4) (the model's mixer inverted);
+    the rotor force limits then act as on the u of a controller."""
+    from quadctl.plant.euler import euler_actuate, euler_actuate_thrusts, euler_actuate_wrench
+    from quadctl.plant.mixer import forces_to_inputs
+    from quadctl.plant.params import ModelParams
+
+    model = ModelParams(mass=2.7, J1=2.2, J2=1.9, J3=3.1, l=1.05)
+    x = np.zeros(12)
+    rng = np.random.default_rng(12)
+    for limits in ((-np.inf, np.inf), (0.0, 12.0)):
+        plant = PlantParams(rotor_force_limits=limits)
+        p = plant.to_array(model)
+        for _ in range(50):
+            w = np.array([rng.uniform(10.0, 40.0), *rng.normal(0.0, 4.0, 3)])
+            u, wr, cu, cw = _in_model_units(w, model), w.copy(), np.zeros(4), np.zeros(4)
+            assert euler_actuate(u, x, p, cu) == euler_actuate_wrench(wr, x, p, cw)
+            assert np.array_equal(wr, u) and np.array_equal(cw, cu)
+            F = rng.uniform(-2.0, 14.0, 4)
+            u = forces_to_inputs(F, plant.nominal(model))
+            ft, cu, ct = F.copy(), np.zeros(4), np.zeros(4)
+            out_u = euler_actuate(u, x, p, cu)
+            out_t = euler_actuate_thrusts(ft, x, p, ct)
+            assert out_t[1] == out_u[1]
+            np.testing.assert_allclose(ft, u, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(ct, cu, rtol=1e-12, atol=1e-12)
+
+
+def test_a_plant_without_a_wrench_entry_refuses_such_a_controller_in_one_line():
+    """A plant that takes only u (no actuate_wrench) is paired with geometric-wrench: the
+    scenario is refused when it is loaded, in one line naming both kinds."""
+    from typing import ClassVar, Literal
+
+    import quadctl
+    from quadctl.experiments.loader import ScenarioError
+    from quadctl.plant import interface
+
+    class UOnly(PlantParams):
+        kind: Literal["test-u-only"] = "test-u-only"
+        actuate_wrench: ClassVar = None
+
+    interface.register_plant(UOnly)
+    try:
+        assert not UOnly.accepts("wrench") and UOnly.accepts("u") and UOnly.accepts("thrusts")
+        assert quadctl.load_scenario("paper-geometric", {"plant.kind": "test-u-only"})
+        with pytest.raises(ScenarioError) as info:
+            quadctl.load_scenario("paper-geometric", {"plant.kind": "test-u-only",
+                                                      "controller.kind": "geometric-wrench"})
+        msg = str(info.value)
+        assert "\n" not in msg
+        assert ("controller kind 'geometric-wrench' outputs a body wrench (output = 'wrench'); "
+                "plant kind 'test-u-only' takes only") in msg
+    finally:
+        interface._PLANTS.pop("test-u-only", None)
+
+
 # --- 6. parameters, presets, validation ------------------------------------------------------
 
 

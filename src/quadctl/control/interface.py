@@ -22,6 +22,13 @@ subclass of `Controller`, whose fields are the keys of a scenario's ``[controlle
 ``uses_rotation``
     True if its step reads the rotation matrix and body rates (`Y_R`, `Y_OMEGA`); they are then
     computed from the measured angles and rates at every step.
+``output``
+    What the step writes into its 4-float output `u`, i.e. where it enters the plant's actuator
+    chain (`OUTPUTS`): ``"u"`` (default) the paper's inputs u1..u4 of eq. (4) in the
+    normalisation of the controller's model; ``"wrench"`` the body wrench (collective thrust T
+    [N], moments Mx, My, Mz [N m] about the body axes); ``"thrusts"`` the four rotor thrusts
+    F1..F4 [N]. The loop is specialised on it at compile time: a wrench or thrusts enter the
+    chain after the stages they skip (docs/vehicles.md, "The actuator chain").
 
 The engine never names a concrete controller: it compiles its loop once per controller class
 (specialised on `kernel_key`, so a user's step is inlined like ours) and caches it on disk.
@@ -68,6 +75,9 @@ N_R = 18
 
 DEFAULT_WORK_SIZE = 32
 
+# Where a controller's output enters the actuator chain (`Controller.output`).
+OUTPUTS = ("u", "wrench", "thrusts")
+
 compiled = njit(cache=True, inline="always", error_model=ERROR_MODEL)
 """The decorator of a controller's step (and of the helpers it calls): numba's ``njit``, inlined
 into the simulation loop, cached on disk, with numpy's error model (a division by zero gives
@@ -106,6 +116,7 @@ class Controller(Params):
     step: ClassVar = None
     internals: ClassVar[tuple] = ()
     uses_rotation: ClassVar[bool] = False
+    output: ClassVar[str] = "u"
     work_size: ClassVar[int] = DEFAULT_WORK_SIZE
     # Where the class came from, set by the registry: "builtin", an entry point, a module or a
     # file. `spec` resolves the class again in another process (a Dask worker).
@@ -127,6 +138,19 @@ class Controller(Params):
     def init(self, model, control_period: float, x0: np.ndarray):
         """(cp, cs): the parameter vector and initial state vector of `step`."""
         raise NotImplementedError(f"{type(self).__name__}.init(model, control_period, x0)")
+
+    def hover_output(self, model) -> np.ndarray:
+        """The output (4 floats, in the units of `output`) that holds the controller's model in
+        hover: u = (g, 0, 0, 0); the wrench (m g, 0, 0, 0); the thrusts m g / 4 each (the
+        model's symmetric vehicle). The actuators receive it until the first command arrives
+        under a computation delay (``sim.delay_steps``). Override it for another rest command.
+        """
+        mg = model.mass * model.g
+        if self.output == "wrench":
+            return np.array([mg, 0.0, 0.0, 0.0])
+        if self.output == "thrusts":
+            return np.full(4, 0.25 * mg)
+        return np.array([model.g, 0.0, 0.0, 0.0])
 
     def to_arrays(self, model, control_period: float, x0: np.ndarray):
         """`init`, checked: two 1-D float64 arrays (cs may be empty)."""

@@ -25,7 +25,7 @@ from typing import get_args
 from numba.core.dispatcher import Dispatcher
 
 from quadctl.control.interface import (
-    Controller, ControllerInterfaceError, compiled, source_hash,
+    OUTPUTS, Controller, ControllerInterfaceError, compiled, source_hash,
 )
 
 ENTRY_POINT_GROUP = "quadctl.controllers"
@@ -106,6 +106,9 @@ def check_interface(cls) -> None:
                                            if b is not Controller and issubclass(b, Controller)):
         raise ControllerInterfaceError(
             f"{name}: needs a method init(self, model, control_period, x0) -> (cp, cs)")
+    if cls.output not in OUTPUTS:
+        raise ControllerInterfaceError(
+            f"{name}.output = {cls.output!r}; expected one of {', '.join(map(repr, OUTPUTS))}")
     if not (isinstance(cls.work_size, int) and cls.work_size >= 1):
         raise ControllerInterfaceError(f"{name}.work_size must be a positive int")
 

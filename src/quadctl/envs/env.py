@@ -127,6 +127,12 @@ class _Core:
         sp[SK.SP_NINT] = 0
         sp[SK.SP_GR] = -1.0
         sp[SK.SP_FULL] = 1.0
+        # A computation delay (sim.delay_steps) delays the action mode's u; before the first
+        # action arrives the actuators receive the hover input of the controller's model.
+        if sc.sim.delay_steps > K.N_DELAY_MAX:
+            raise EnvError(f"sim.delay_steps = {sc.sim.delay_steps}: the environments hold a "
+                           f"computation delay of at most {K.N_DELAY_MAX} control periods")
+        sp[SK.SP_HOLD:SK.SP_HOLD + 4] = (sc.model.g, 0.0, 0.0, 0.0)
         self.sim_p = sp
         ep = np.zeros(K.N_ENV_PARAMS)
         ep[K.EP_PSI_D] = ki.psi_d

@@ -6,8 +6,8 @@ record, metrics) -> `advance` (n_sub plant steps). An environment's step is one 
 loop with the controller replaced by the agent's action:
 
     action -> clip to the action space -> the action mode's `to_input` (u1..u4 of eq. (4) in
-    the controller model's normalisation) -> draw_wind(k) -> apply(k) -> advance(k) -> k + 1
-    -> observe(k + 1) -> observation, reward
+    the controller model's normalisation) -> the computation delay, if any (`delay_command`)
+    -> draw_wind(k) -> apply(k) -> advance(k) -> k + 1 -> observe(k + 1) -> observation, reward
 
 composed from the very helpers the engine's loop is built from (inlined here as there), so that
 the same inputs give the same trajectory bit for bit. `env_reset` is the loop's preamble
@@ -16,11 +16,12 @@ the same inputs give the same trajectory bit for bit. `env_reset` is the loop's 
 All the loop state of N environments lives in arrays owned by the Python object: one float64
 row per environment in `S` (layout ``S_*``: the plant state, the paper's 12-state, measurement,
 reference, sensor state, input, command, noise sample, metrics, wind state, action state, reward
-terms) and one int64 row in `I` (``I_*``: step index, status, the pointers of its two random
-generators). `env_step(lo, hi, ...)` advances rows lo..hi-1 in one call, with the GIL released,
-so that threads can step disjoint ranges side by side (`quadctl.envs.vector`). The step is
-specialised at compile time on the plant's and the action mode's kernel keys (string literals),
-as the engine's loop is on the plant's and the controller's.
+terms, the queue of a computation delay) and one int64 row in `I` (``I_*``: step index, status,
+the pointers of its two random generators). `env_step(lo, hi, ...)` advances rows lo..hi-1 in
+one call, with the GIL released, so that threads can step disjoint ranges side by side
+(`quadctl.envs.vector`). The step is specialised at compile time on the plant's and the action
+mode's kernel keys (string literals), as the engine's loop is on the plant's and the
+controller's.
 
 The numpy Generators of the environments (measurement noise, wind) are handed to the compiled
 code by address (`generator_pointers`, rebuilt by `_generator`): numba's own Generator methods
@@ -46,8 +47,8 @@ from quadctl.plant.interface import plant_config, plant_state
 from quadctl.reference.smoothstep import N_REF
 from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE
 from quadctl.sim.kernel import (
-    M_T_END, N_METRICS, SP_NCTRL, SP_NSUB, SP_DT, SP_WIND, STATUS_COMPLETED, advance, apply,
-    controller_step, draw_wind, metrics_init, observe,
+    M_T_END, N_METRICS, SP_DELAY, SP_NCTRL, SP_NSUB, SP_DT, SP_WIND, STATUS_COMPLETED, advance,
+    apply, controller_step, delay_command, delay_init, draw_wind, metrics_init, observe,
 )
 from quadctl.wind.models import N_WIND_STATE, wind_init
 
@@ -55,6 +56,7 @@ from quadctl.wind.models import N_WIND_STATE, wind_init
 N_X_MAX = 32          # room for the plant's state (its `n_state`)
 N_ACT_STATE = 8       # an action mode's state (the ctbr rate loop's integrators)
 N_OBS = 18            # observation length (see `write_observation`)
+N_DELAY_MAX = 16      # the longest computation delay (sim.delay_steps) the environments hold
 
 _layout = {}
 
@@ -83,6 +85,7 @@ S_REW = _block("rew", 1)               # reward of the last step
 S_PERR = _block("perr", 1)             # |p - p_d| of the true state at the current row [m]
 S_EFF = _block("eff", 1)               # effort term of the last step
 S_OUT = _block("out", 1)               # 1.0 when outside the safety envelope
+S_DEL = _block("del", 4 * N_DELAY_MAX)  # queue of the delayed inputs (`delay_command`)
 N_S = sum(s for _, s in _layout.values())
 
 # --- layout of a row of I (int64) ------------------------------------------------------------
@@ -331,6 +334,8 @@ def env_reset(plant_key, lo, hi, X0, S, I, plant_p, waypoints, knots, sensor_p, 
         metrics_init(m)
         if sim_p[SP_WIND] != 0.0:
             wind_init(_rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE])
+        if sim_p[SP_DELAY] != 0.0:
+            delay_init(s[S_DEL:S_DEL + 4 * N_DELAY_MAX], sim_p)
         x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
         status = observe(plant_key, 0, x, plant_p, waypoints, knots, ep[EP_PSI_D], sensor_p,
                          _rng_of(I, i, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE],
@@ -383,6 +388,7 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
     out_extra = rec[:, REC_EXTRA:]
     Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
     n_ctrl = int(sim_p[SP_NCTRL])
+    n_delay = int(sim_p[SP_DELAY])
     psi_d = ep[EP_PSI_D]
     ended = 0
     for i in range(lo, hi):
@@ -403,10 +409,12 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
             a[j] = min(max(A[i, j], ep[EP_LOW + j]), ep[EP_HIGH + j])
         # the controller's place in the loop: the action mode gives u
         action_input(act_key, a, ap, y, r, s[S_AS:S_AS + N_ACT_STATE], Tc, u)
+        if n_delay != 0:
+            delay_command(k, u, s[S_DEL:S_DEL + 4 * N_DELAY_MAX], n_delay)
         x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
         wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
-        status = apply(plant_key, k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record, out_x,
-                       out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
+        status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
+                       out_x, out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
         if status != STATUS_COMPLETED:
             _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
             ended += 1
@@ -430,9 +438,9 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
         if k == n_ctrl:
             # The mission's last row: the kernel applies its input there (with the wind of
             # that row) and stops; the episode has no action for it, so the last input is
-            # held (zero-order hold).
+            # held (zero-order hold; with a delay, the last one that reached the actuators).
             wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
-            status = apply(plant_key, k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
+            status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
                            out_x, out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
             if status != STATUS_COMPLETED:
                 _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)

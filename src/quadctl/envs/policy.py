@@ -40,6 +40,11 @@ class ControllerPolicy:
     """
 
     def __init__(self, controller):
+        output = type(controller).output
+        if output != "u":
+            raise EnvError(f"controller kind {controller.kind!r} outputs {output!r}; a "
+                           "controller policy gives the environment's action 'u' (the paper's "
+                           "u1..u4), so its output must be 'u'")
         self.controller = controller
         self._key = type(controller).kernel_key()
         self._cp = None

@@ -27,6 +27,9 @@ MAX_PLANT_STEPS = 200_000_000   # ~1 min of compute per run: a guard against a t
 MAX_CONTROL_ROWS = 10_000_000   # recorded rows of one run (~5 GB of time series)
 
 
+_OUTPUT_WORDS = {"u": "the paper's u1..u4", "wrench": "a body wrench",
+                 "thrusts": "rotor thrusts"}
+
 MAX_NAME_LENGTH = 100
 _NAME_FORBIDDEN = '/\\:*?"<>|'
 
@@ -123,6 +126,17 @@ class Scenario(Params):
         if self.wind.kind != "none" and self.plant.kind != "rigid-body":
             raise ValueError(f"wind.kind = {self.wind.kind!r} needs plant.kind = \"rigid-body\" "
                              f"(the paper's plant, kind {self.plant.kind!r}, has no aerodynamics)")
+        return self
+
+    @model_validator(mode="after")
+    def _plant_takes_the_controllers_output(self):
+        output = type(self.controller).output
+        if not type(self.plant).accepts(output):
+            takes = " or ".join(f"{_OUTPUT_WORDS[o]} (output = {o!r})" for o in _OUTPUT_WORDS
+                                if type(self.plant).accepts(o))
+            raise ValueError(
+                f"controller kind {self.controller.kind!r} outputs {_OUTPUT_WORDS[output]} "
+                f"(output = {output!r}); plant kind {self.plant.kind!r} takes only {takes}")
         return self
 
     @field_validator("name")

@@ -3,7 +3,9 @@
 
 Its state is the paper's 12-state itself, integrated by classic RK4 with the input held over
 each plant step; its actuator chain is the optional per-rotor force limit through the mixer
-(eq. (4) and its inverse).
+(eq. (4) and its inverse). A controller that outputs a body wrench or rotor thrusts
+(`quadctl.control.Controller.output`) is flown too: its output is mapped to u through the
+controller's model (eq. (4) and eqs. (8)-(10)) and then takes the same chain.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from quadctl.plant.model import (
     attitude_trig, derivative_trig, ground_effect, limit_rotor_forces, shifted_trig,
 )
 from quadctl.plant.params import (
-    PP_A, PP_FMAX, PP_FMIN, PP_GE, PP_MIX, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0, PP_ZCG, PlantParams,
+    PP_A, PP_ALLOC, PP_FMAX, PP_FMIN, PP_GE, PP_MIX, PP_MODEL, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0,
+    PP_ZCG, PlantParams,
 )
 
 
@@ -107,6 +110,35 @@ def euler_actuate(u, x, p, cmd):
 
 
 @hot
+def euler_actuate_wrench(w, x, p, cmd):
+    """A body wrench w = [T, Mx, My, Mz] [N, N m] as the paper's u through the controller's
+    model (m, J1, J2, J3, l), the inverse of `quadctl.plant.rigid_body.paper_input_to_wrench`:
+    u1 = T / m (eq. (4)), u2 = Mx / (J1 l), u3 = My / (J2 l) (phi'' = l u2 = Mx / J1, theta'' =
+    l u3 = My / J2, eqs. (8)-(9)), u4 = Mz / J3 (psi'' = u4, eq. (10)); then `euler_actuate`.
+    The paper's plant has no gyroscopic term: a wrench meant for a rigid body (with its
+    omega x J omega) acts here as Euler-angle accelerations."""
+    m = PP_MODEL
+    w[0] = w[0] / p[m]
+    w[1] = w[1] / (p[m + 1] * p[m + 4])
+    w[2] = w[2] / (p[m + 2] * p[m + 4])
+    w[3] = w[3] / p[m + 3]
+    return euler_actuate(w, x, p, cmd)
+
+
+@hot
+def euler_actuate_thrusts(f, x, p, cmd):
+    """Rotor thrusts f = [F1, F2, F3, F4] [N] as the paper's u = ALLOC F of eq. (4) (the
+    controller's model: its m, J1, J2, J3 and the vehicle's rho); then `euler_actuate` (whose
+    rotor limits act on MIX u = F, up to rounding)."""
+    a = PP_ALLOC
+    f1, f2, f3, f4 = f[0], f[1], f[2], f[3]
+    for i in range(4):
+        f[i] = (p[a + 4 * i] * f1 + p[a + 4 * i + 1] * f2 + p[a + 4 * i + 2] * f3
+                + p[a + 4 * i + 3] * f4)
+    return euler_actuate(f, x, p, cmd)
+
+
+@hot
 def euler_advance(t, x, cmd, wind, p, h):
     """One RK4 step (the plant has no aerodynamics: the wind does not act on it)."""
     return rk4_step(t, x, cmd, p, h)
@@ -135,6 +167,8 @@ def euler_extras(x, cmd, wind, p, out, k):
 PlantParams.state = _as_state
 PlantParams.config = euler_config
 PlantParams.actuate = euler_actuate
+PlantParams.actuate_wrench = euler_actuate_wrench
+PlantParams.actuate_thrusts = euler_actuate_thrusts
 PlantParams.advance = euler_advance
 PlantParams.realised = euler_realised
 PlantParams.ground = euler_ground

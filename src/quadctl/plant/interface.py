@@ -17,6 +17,14 @@ simulation loop names no plant and each plant's functions are inlined into it:
     controller's normalisation) to the command `cmd` the plant integrates (held over the
     control period); it may replace u by what the actuators realise (rotor limits) and returns
     (the largest rotor force it asks for [N], whether a limit clipped the command).
+``actuate_wrench(w, x, p, cmd)``, ``actuate_thrusts(f, x, p, cmd)`` (optional)
+    The same chain entered further down, for a controller whose `output` is a body wrench
+    w = [T, Mx, My, Mz] [N, N m] or four rotor thrusts f [N]
+    (`quadctl.control.interface.OUTPUTS`); the array is replaced by what the actuators realise,
+    in the paper's u of the controller's model (as `actuate` does), so that the record and the
+    input metrics read the same units whatever the controller outputs. A plant without them
+    (None) accepts only ``output = "u"``, and a scenario that pairs it with another output is
+    refused when it is loaded.
 ``advance(t, x, cmd, wind, p, h)``
     One integration step of length h from t with cmd and the wind (wx, wy, wz) held; returns the
     new state tuple.
@@ -40,6 +48,8 @@ from quadctl._params import Params
 from quadctl.control.interface import KernelKey
 
 _PLANTS: dict[str, type] = {}
+# The plant function that takes each kind of controller output (`Controller.output`).
+_ENTRY = {"u": "actuate", "wrench": "actuate_wrench", "thrusts": "actuate_thrusts"}
 
 
 class Plant(Params):
@@ -50,6 +60,8 @@ class Plant(Params):
     state: ClassVar = None
     config: ClassVar = None
     actuate: ClassVar = None
+    actuate_wrench: ClassVar = None
+    actuate_thrusts: ClassVar = None
     advance: ClassVar = None
     realised: ClassVar = None
     ground: ClassVar = None
@@ -59,6 +71,12 @@ class Plant(Params):
     @classmethod
     def kernel_key(cls) -> KernelKey:
         return KernelKey(cls.model_fields["kind"].default)
+
+    @classmethod
+    def accepts(cls, output: str) -> bool:
+        """Whether the actuator chain can be entered with a controller output of this kind
+        ("u", "wrench" or "thrusts")."""
+        return getattr(cls, _ENTRY[output]) is not None
 
     def to_array(self, model=None) -> np.ndarray:
         """The flat parameter vector `p` of the compiled functions; `model` is the controller's
@@ -118,6 +136,13 @@ def plant_actuate(key, u, x, p, cmd):
     return _plant(key).actuate(u, x, p, cmd)
 
 
+def plant_actuate_output(key, output, u, x, p, cmd):
+    """The actuator chain entered at the controller's `output` ("u", "wrench", "thrusts"):
+    the plant's `actuate`, `actuate_wrench` or `actuate_thrusts`. Compiled, both keys are
+    string literals and this is that function, chosen at compile time."""
+    return getattr(_plant(key), _ENTRY[str(output)])(u, x, p, cmd)
+
+
 def plant_advance(key, t, x, cmd, wind, p, h):
     return _plant(key).advance(t, x, cmd, wind, p, h)
 
@@ -172,6 +197,21 @@ def _ol_actuate(key, u, x, p, cmd):
     f = cls.actuate
 
     def impl(key, u, x, p, cmd):
+        return f(u, x, p, cmd)
+    return impl
+
+
+@overload(plant_actuate_output)
+def _ol_actuate_output(key, output, u, x, p, cmd):
+    cls = _literal_plant(key)
+    if cls is None or not isinstance(output, types.StringLiteral):
+        return None
+    f = getattr(cls, _ENTRY[output.literal_value])
+    if f is None:
+        raise TypeError(f"plant kind {cls.model_fields['kind'].default!r} does not take a "
+                        f"controller output {output.literal_value!r}")
+
+    def impl(key, output, u, x, p, cmd):
         return f(u, x, p, cmd)
     return impl
 

@@ -36,7 +36,8 @@ PP_FMIN = 13      # per-rotor force limits [N] (-inf, inf: unlimited)
 PP_FMAX = 14
 PP_MIX = 15       # mixer F = MIX u of the controller's model, row-major 4x4: p[15:31]
 PP_ALLOC = 31     # allocation u = ALLOC F, eq. (4), row-major 4x4: p[31:47]
-N_PLANT_PARAMS = 47
+PP_MODEL = 47     # the controller's model m, J1, J2, J3, l: p[47:52] (a wrench's u)
+N_PLANT_PARAMS = 52
 
 
 class PlantParams(Plant):
@@ -131,6 +132,8 @@ class PlantParams(Plant):
         p[PP_FMIN], p[PP_FMAX] = self.rotor_force_limits
         p[PP_MIX:PP_MIX + 16] = np.linalg.inv(alloc).ravel()
         p[PP_ALLOC:PP_ALLOC + 16] = alloc.ravel()
+        m = model or ModelParams.from_plant(self)
+        p[PP_MODEL:PP_MODEL + 5] = (m.mass, m.J1, m.J2, m.J3, m.l)
         return p
 
 

@@ -9,10 +9,15 @@ the controller's model) to the rotors:
       --(thrusts_to_speeds)--> rotor speed commands, held over the control period
       --(motor lag tau_m, in the vector field)--> rotor speeds.
 
+A controller whose output is a body wrench (``output = "wrench"``) enters at
+saturate_thrusts, one whose output is rotor thrusts (``"thrusts"``) after it (its thrusts are
+saturated with the same priority only when one is out of range).
+
 The logged u is then what the saturated thrusts realise, mapped back through the controller's
 model (equal to the command while no rotor saturates), as for the paper's plant with rotor
-force limits. The measured configuration is the paper's 12-state of the rigid body: position,
-Z-Y-X Euler angles of R(q) (the paper's R of eq. (1)), velocity and Euler rates.
+force limits, whatever the controller outputs. The measured configuration is the paper's
+12-state of the rigid body: position, Z-Y-X Euler angles of R(q) (the paper's R of eq. (1)),
+velocity and Euler rates.
 """
 
 from __future__ import annotations
@@ -115,6 +120,39 @@ def rb_actuate(u, x, p, cmd):
     T, Mx, My, Mz = paper_input_to_wrench(u[0], u[1], u[2], u[3], p[m], p[m + 1], p[m + 2],
                                           p[m + 3], p[m + 4])
     f1, f2, f3, f4 = saturate_thrusts(T, Mx, My, Mz, p)
+    return _command_thrusts(f1, f2, f3, f4, u, p, cmd)
+
+
+@hot
+def rb_actuate_wrench(w, x, p, cmd):
+    """The chain entered with a body wrench w = [T, Mx, My, Mz] [N, N m] (a controller with
+    ``output = "wrench"``): saturated thrusts -> speed commands in cmd; w <- the realised
+    wrench as the paper's u of the controller's model (the record's units, as `rb_actuate`)."""
+    f1, f2, f3, f4 = saturate_thrusts(w[0], w[1], w[2], w[3], p)
+    return _command_thrusts(f1, f2, f3, f4, w, p, cmd)
+
+
+@hot
+def rb_actuate_thrusts(f, x, p, cmd):
+    """The chain entered with rotor thrusts f = [F1..F4] [N] (``output = "thrusts"``): thrusts
+    within every rotor's range are commanded as they are; otherwise their wrench ALLOC f is
+    saturated with the chain's priority (`saturate_thrusts`: collective, roll/pitch, yaw) rather
+    than each thrust clipped alone. Then as `rb_actuate_wrench`."""
+    f1, f2, f3, f4 = f[0], f[1], f[2], f[3]
+    lo = p[RB_FMIN]
+    hi = p[RB_FMAX]
+    if not (lo <= f1 <= hi and lo <= f2 <= hi and lo <= f3 <= hi and lo <= f4 <= hi):
+        T, Mx, My, Mz = thrusts_to_wrench(f1, f2, f3, f4, p)
+        f1, f2, f3, f4 = saturate_thrusts(T, Mx, My, Mz, p)
+    return _command_thrusts(f1, f2, f3, f4, f, p, cmd)
+
+
+@hot
+def _command_thrusts(f1, f2, f3, f4, u, p, cmd):
+    """The end of the chain from rotor thrusts within range: speed commands in cmd, u <- their
+    wrench in the paper's u of the controller's model; returns the largest thrust [N] and
+    whether a rotor is at a limit of its range."""
+    m = RBX_MODEL
     w1, w2, w3, w4 = thrusts_to_speeds(f1, f2, f3, f4, p)
     cmd[0] = w1
     cmd[1] = w2
@@ -164,6 +202,8 @@ def rb_extras(x, cmd, wind, p, out, k):
 RigidBodyPlant.state = as_state
 RigidBodyPlant.config = rb_config
 RigidBodyPlant.actuate = rb_actuate
+RigidBodyPlant.actuate_wrench = rb_actuate_wrench
+RigidBodyPlant.actuate_thrusts = rb_actuate_thrusts
 RigidBodyPlant.advance = rb_advance
 RigidBodyPlant.realised = rb_realised
 RigidBodyPlant.ground = rb_ground

@@ -60,6 +60,8 @@ def kernel_inputs(scenario: Scenario) -> KernelInputs:
     sp[kernel.SP_NINT] = len(ctrl.internals)
     sp[kernel.SP_WIND] = 0.0 if scenario.wind.kind == "none" else 1.0
     sp[kernel.SP_Z0] = plant.z0
+    sp[kernel.SP_DELAY] = sim.delay_steps
+    sp[kernel.SP_HOLD:kernel.SP_HOLD + 4] = ctrl.hover_output(scenario.model)
     return KernelInputs(
         plant_key=type(plant).kernel_key(),
         x0=plant.initial_state(x0),

@@ -5,8 +5,11 @@ Data flow per control step k (t = k T), one helper each:
 - `observe`: termination check on the true state -> reference(t) -> noise E_k drawn from the
   run's Generator -> sensor(x, E_k) (-> R and body rates, if the controller reads them);
 - the controller's step (`controller_step`), or an agent's action (`quadctl.envs`);
-- the wind over the period (if any), then `apply`: the plant's actuator chain (rotor limits)
-  -> record row k -> online metrics;
+- with a computation delay of n control periods (``sim.delay_steps``), `delay_command`: the
+  output computed now is queued and the one computed n steps ago comes out of the queue;
+- the wind over the period (if any), then `apply`: the plant's actuator chain entered at the
+  controller's `output` (u, wrench or rotor thrusts; rotor limits) -> record row k -> online
+  metrics;
 - `advance`: n_sub integration steps of the plant with the command and wind held (zero-order
   hold).
 
@@ -26,12 +29,12 @@ from numba.extending import overload
 
 from quadctl._jit import ERROR_MODEL, borrow, hot
 
-from quadctl.control.interface import N_Y
+from quadctl.control.interface import N_Y, KernelKey
 from quadctl.control.registry import controller_for_key
 from quadctl.plant.euler import rk4_step  # noqa: F401  (the paper's plant; tests use it)
 from quadctl.plant.interface import (
-    plant_actuate, plant_advance, plant_config, plant_extras, plant_ground, plant_realised,
-    plant_state,
+    plant_actuate_output, plant_advance, plant_config, plant_extras, plant_ground,
+    plant_realised, plant_state,
 )
 from quadctl.wind.models import N_WIND_STATE, wind_init, wind_step
 from quadctl.reference.smoothstep import N_REF, reference_at
@@ -105,6 +108,32 @@ def _controller_step_compiled(key, cp, cs, t, y, r, u, internals, work):
     return impl
 
 
+def controller_output(key):
+    """Where the output of the controller whose `kernel_key` is `key` enters the actuator chain
+    (its class's `output`: "u", "wrench" or "thrusts"), as a kernel key.
+
+    Compiled, this is a string literal fixed at compile time (the loop is specialised on the
+    controller's key, hence on its output), so that `apply` inlines the matching entry of the
+    plant's chain and no branch on it is left in the loop. Uncompiled, `key` may be a
+    `quadctl.sim.python_controller.PythonStep` (output "u").
+    """
+    if isinstance(key, str):
+        return KernelKey(controller_for_key(key).output)
+    return KernelKey(getattr(key, "output", "u"))
+
+
+@overload(controller_output, inline="always")
+def _controller_output_compiled(key):
+    if not isinstance(key, types.StringLiteral):
+        return None
+    output = str(controller_for_key(key.literal_value).output)
+
+    def impl(key):
+        return output
+
+    return impl
+
+
 # Simulation settings passed to the loop as one vector (sim_p).
 SP_DT = 0          # plant step [s]
 SP_NSUB = 1        # plant steps per control period
@@ -118,7 +147,10 @@ SP_FULL = 8        # 1.0: the controller reads R and the body rates (complete_me
 SP_NINT = 9        # number of controller internals
 SP_WIND = 10       # 1.0: the wind is drawn (wind_step) at every control step
 SP_Z0 = 11         # ceiling of the ground effect (3), for the t_below_z0 metric [m]
-N_SIM_PARAMS = 12
+SP_DELAY = 12      # computation delay n in control periods (0: none; see `delay_command`)
+SP_HOLD = 13       # the output the actuators receive before the first one arrives (4 floats:
+                   # the controller's `hover_output`), read only when SP_DELAY > 0
+N_SIM_PARAMS = 17
 
 
 
@@ -130,6 +162,28 @@ def metrics_init(m):
     m[M_MIN_Z] = np.inf
     m[M_MAX_TILT_5] = -1.0
     m[M_T_ENTER] = -1.0
+
+
+@hot
+def delay_init(queue, sim_p):
+    """Fill the queue of a delay of n = sim_p[SP_DELAY] control periods (4 n floats) with the
+    output held before the first command arrives (sim_p[SP_HOLD:SP_HOLD + 4])."""
+    n = int(sim_p[SP_DELAY])
+    for j in range(n):
+        for i in range(4):
+            queue[4 * j + i] = sim_p[SP_HOLD + i]
+
+
+@hot
+def delay_command(k, u, queue, n):
+    """The computation delay of n control periods at control step k: the output u just computed
+    goes into the queue (a ring of n outputs) and u becomes the one computed at step k - n (or
+    the held output of `delay_init` for k < n), which the actuator chain then receives."""
+    j = 4 * (k % n)
+    for i in range(4):
+        v = queue[j + i]
+        queue[j + i] = u[i]
+        u[i] = v
 
 
 @hot
@@ -167,11 +221,13 @@ def observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p, rng, s_
 
 
 @hot
-def apply(plant_key, k, x, u, cmd, wind, plant_p, r, y, internals, sim_p, record, out_x,
+def apply(plant_key, output, k, x, u, cmd, wind, plant_p, r, y, internals, sim_p, record, out_x,
           out_ref, out_meas, out_u, out_int, out_extra, m, final_x, final_u, final_int):
-    """Row k with the input u decided: the plant's actuator chain (u may become what the
-    actuators realise), the record, the online metrics, the final row. Returns the status."""
-    f_max, saturated = plant_actuate(plant_key, u, x, plant_p, cmd)
+    """Row k with the controller's output u decided: the plant's actuator chain entered at
+    `output` ("u", "wrench" or "thrusts", a literal; u becomes what the actuators realise, in
+    the paper's u of the controller's model), the record, the online metrics, the final row.
+    Returns the status."""
+    f_max, saturated = plant_actuate_output(plant_key, output, u, x, plant_p, cmd)
     if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
             and math.isfinite(u[3])):
         return STATUS_NONFINITE_INPUT
@@ -273,7 +329,9 @@ def run_mission(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, 
     numba compiles and caches this function once per pair); `x0` is the plant's initial state;
     `ctrl_s` the controller's initial state, advanced in place; `n_work` the length of its
     scratch array; `sim_p` the settings (SP_*). When `record` is set, row k of out_* receives
-    the true state (the paper's 12), reference, measurement, applied input, controller
+    the true state (the paper's 12), reference, measurement, applied input (what reaches the
+    actuator chain, after the computation delay if any, as the actuators realise it, in the
+    paper's u of the controller's model whatever the controller outputs), controller
     internals and the plant's extra columns at t = k T (out_* have n_ctrl + 1 rows).
     `metrics` (N_METRICS) is always filled. `rng` is the run's numpy Generator (the measurement
     noise, six normals per control step when the sensor is noisy), `wind_rng` the wind's (the
@@ -292,7 +350,8 @@ def run_mission(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, 
         ctrl_key, ctrl_p, ctrl_s, sim_p, record, out_x, out_ref, out_meas, out_u, out_int,
         out_extra, m, fx, fu, fi, np.zeros(N_REF), np.zeros(N_Y), np.zeros(N_SENSOR_STATE),
         np.zeros(4), np.zeros(4), np.zeros(6), np.zeros(max(int(sim_p[SP_NINT]), 1)),
-        np.zeros(max(n_work, 1)), np.zeros(N_WIND_STATE))
+        np.zeros(max(n_work, 1)), np.zeros(N_WIND_STATE),
+        np.zeros(4 * max(int(sim_p[SP_DELAY]), 1)))
     metrics[:] = m
     final_x[:] = fx
     final_u[:] = fu
@@ -304,10 +363,10 @@ def run_mission(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, 
 def _mission(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, wind_p, wind_rng,
              ctrl_key, ctrl_p, ctrl_s, sim_p, record, out_x, out_ref, out_meas, out_u, out_int,
              out_extra, metrics, final_x, final_u, final_int, r, y, s_sens, u, cmd, e,
-             internals, work, wind_s):
+             internals, work, wind_s, queue):
     """The loop of `run_mission`, with its scratch arrays (reference r, measurement y, sensor
-    state, input u, plant command, noise e, controller internals and work, wind state) passed
-    in by it.
+    state, input u, plant command, noise e, controller internals and work, wind state, the
+    queue of delayed outputs) passed in by it.
 
     Every array is first replaced by an uncounted view (`quadctl._jit.borrow`): the caller holds
     the arrays for the whole call, and the loop then pays no atomic reference counting for the
@@ -343,12 +402,17 @@ def _mission(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, win
     internals = borrow(internals)
     work = borrow(work)
     wind_s = borrow(wind_s)
+    queue = borrow(queue)
     Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
     n_ctrl = int(sim_p[SP_NCTRL])
+    n_delay = int(sim_p[SP_DELAY])
+    output = controller_output(ctrl_key)
     x = plant_state(plant_key, x0)
     metrics_init(metrics)
     if sim_p[SP_WIND] != 0.0:
         wind_init(wind_rng, wind_p, wind_s)
+    if n_delay != 0:
+        delay_init(queue, sim_p)
     status = STATUS_COMPLETED
     rows = 0
     for k in range(n_ctrl + 1):
@@ -358,10 +422,12 @@ def _mission(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, win
             metrics[M_T_END] = k * Tc
             break
         controller_step(ctrl_key, ctrl_p, ctrl_s, k * Tc, y, r, u, internals, work)
+        if n_delay != 0:
+            delay_command(k, u, queue, n_delay)
         wind = draw_wind(k, wind_rng, wind_p, wind_s, sim_p)
-        status = apply(plant_key, k, x, u, cmd, wind, plant_p, r, y, internals, sim_p, record,
-                       out_x, out_ref, out_meas, out_u, out_int, out_extra, metrics, final_x,
-                       final_u, final_int)
+        status = apply(plant_key, output, k, x, u, cmd, wind, plant_p, r, y, internals, sim_p,
+                       record, out_x, out_ref, out_meas, out_u, out_int, out_extra, metrics,
+                       final_x, final_u, final_int)
         if status != STATUS_COMPLETED:
             metrics[M_T_END] = k * Tc
             break

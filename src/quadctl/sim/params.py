@@ -8,6 +8,8 @@ from pydantic import Field, model_validator
 
 from quadctl._params import Params
 
+MAX_DELAY_STEPS = 100_000   # the ring buffer of pending commands: 4 floats per step of delay
+
 
 class SimParams(Params):
     """Fixed-step simulation settings.
@@ -34,6 +36,15 @@ class SimParams(Params):
         Keep every N-th control step in the recorded time series (timeseries.csv, the Result's
         arrays, the figures), and always the last one; default 1 (every step). The metrics are
         computed on every step whatever N is.
+    delay_steps : int
+        Computation delay n >= 0 in control periods: the command the controller computes at
+        control step k (t = k T) reaches the actuator chain at step k + n, and is held there
+        over one control period as without a delay. Before the first command arrives (steps
+        0 .. n-1) the actuators receive the hover command of the controller's model
+        (`quadctl.control.Controller.hover_output`: u = (g, 0, 0, 0), or its wrench or rotor
+        thrusts). The recorded input (the ``u1..u4`` columns) is what reaches the actuator
+        chain, as realised. Default 0: no delay (the loop then runs exactly as without this
+        setting). At most 100000 (the loop keeps the n pending commands in a ring buffer).
     """
 
     dt: Annotated[float, Field(gt=0, le=0.1)] = 0.001
@@ -44,6 +55,7 @@ class SimParams(Params):
     tilt_metric_from: Annotated[float, Field(ge=0)] = 5.0
     estimate_window: Annotated[float, Field(gt=0)] = 5.0
     record_every: Annotated[int, Field(ge=1)] = 1
+    delay_steps: Annotated[int, Field(ge=0, le=MAX_DELAY_STEPS)] = 0
 
     @property
     def substeps(self) -> int:

@@ -98,6 +98,6 @@ def python_run(scenario, obj):
             out_int, out_extra, metrics, final_x, final_u, final_int, np.zeros(N_REF),
             np.zeros(N_Y), np.zeros(N_SENSOR_STATE), np.zeros(4), np.zeros(4), np.zeros(6),
             np.zeros(max(int(sim_p[kernel.SP_NINT]), 1)), np.zeros(max(n_work, 1)),
-            np.zeros(N_WIND_STATE))
+            np.zeros(N_WIND_STATE), np.zeros(4 * max(int(sim_p[kernel.SP_DELAY]), 1)))
 
     return scenario, run

@@ -4,13 +4,16 @@
 - ``pid``: a cascade with the structure of the PX4 multicopter stack (`pid`);
 - ``lqr``: LQR about hover on the 12-state linearisation of eqs. (5)-(10) (`lqr_hover`);
 - ``geometric``: T. Lee, M. Leok, N. H. McClamroch, geometric tracking control on SE(3),
-  CDC 2010 (`geometric`).
+  CDC 2010 (`geometric`); ``geometric-wrench``, the same law with its body wrench as the
+  output (`Controller.output = "wrench"`).
 
 Their steps are compiled with numba like the paper's controllers. Importing this package
-registers the three kinds (the registry does it when it loads its built-ins).
+registers the four kinds (the registry does it when it loads its built-ins).
 """
 
-from quadctl.control.baselines.geometric import GeometricParams, euler_accelerations
+from quadctl.control.baselines.geometric import (
+    GeometricParams, GeometricWrenchParams, euler_accelerations,
+)
 from quadctl.control.baselines.lqr_hover import LQRParams, hover_gain, hover_linearization
 from quadctl.control.baselines.pid import PIDParams
 from quadctl.control.registry import register
@@ -18,6 +21,7 @@ from quadctl.control.registry import register
 register(PIDParams)
 register(LQRParams)
 register(GeometricParams)
+register(GeometricWrenchParams)
 
-__all__ = ["GeometricParams", "LQRParams", "PIDParams", "euler_accelerations", "hover_gain",
-           "hover_linearization"]
+__all__ = ["GeometricParams", "GeometricWrenchParams", "LQRParams", "PIDParams",
+           "euler_accelerations", "hover_gain", "hover_linearization"]

@@ -18,6 +18,10 @@ A' = m p_d''' (the feed-forward part of A; the derivatives of the feedback terms
 since they would differentiate the noisy velocity estimate) and psi_d', Omega_d = vee(R_d^T R_d').
 Omega_d' is taken as zero. ``feedforward = "zero"`` sets Omega_d = 0 as well.
 
+Two kinds: ``geometric`` outputs the paper's u (below), ``geometric-wrench`` the wrench (f, M)
+itself (`Controller.output = "wrench"`), which enters a rigid body's actuator chain at the
+allocation (docs/vehicles.md, "The actuator chain").
+
 The paper's plant (5)-(10) takes Euler-angle accelerations, not moments: its attitude obeys
 phi'' = l u2, theta'' = l u3, psi'' = u4. The moment M asks for the body angular acceleration
 Omega' = J^-1 (M - Omega x J Omega); since Omega = W(eta) eta' for the Z-Y-X angles eta, the
@@ -100,9 +104,12 @@ def _clip(v, lo, hi):
 
 
 @compiled
-def geometric_step(cp, cs, t, y, r, u, internals, work):
-    """One control step of the geometric tracking law (Lee, Leok & McClamroch 2010, (11)-(20)),
-    its moment mapped to the paper's inputs u1..u4 (see the module docstring). Stateless."""
+def geometric_law(cp, y, r, internals):
+    """The part of the geometric tracking law (Lee, Leok & McClamroch 2010, (11)-(20)) that
+    both outputs share: writes the internals and returns (f, n, c) with f = A . R e3 the
+    collective thrust [N] before its clip, n = -k_R e_R - k_Omega e_Omega [N m] (3) and
+    c = Omega x (R^T R_d Omega_d) [rad/s^2] (3), so that the moment of (16) with Omega_d' = 0 is
+    M = n + Omega x J Omega - J c."""
     m = cp[GE_M]
     g = cp[GE_G]
     kx = cp[GE_KX]
@@ -187,22 +194,10 @@ def geometric_step(cp, cs, t, y, r, u, internals, work):
     eWx = Wx - wcx
     eWy = Wy - wcy
     eWz = Wz - wcz
-    # Omega' = J^-1 (M - Omega x J Omega)
-    #        = J^-1 (-k_R e_R - k_Omega e_Omega) - Omega x (E^T Omega_d)
     kR = cp[GE_KR]
     kW = cp[GE_KW]
     cx, cy, cz = _cross(Wx, Wy, Wz, wcx, wcy, wcz)
-    ap = (-kR * eRx - kW * eWx) / cp[GE_J] - cx
-    aq = (-kR * eRy - kW * eWy) / cp[GE_J + 1] - cy
-    ar = (-kR * eRz - kW * eWz) / cp[GE_J + 2] - cz
-    ddphi, ddtheta, ddpsi = euler_accelerations(
-        y[Y_EULER], y[Y_EULER + 1], y[Y_EULER_RATES], y[Y_EULER_RATES + 1],
-        y[Y_EULER_RATES + 2], ap, aq, ar)
     f = Ax * r02 + Ay * r12 + Az * r22
-    u[0] = _clip(f / m, cp[GE_U1MIN], cp[GE_U1MAX])
-    u[1] = ddphi / cp[GE_L]
-    u[2] = ddtheta / cp[GE_L]
-    u[3] = ddpsi
     internals[0] = eRx
     internals[1] = eRy
     internals[2] = eRz
@@ -213,6 +208,50 @@ def geometric_step(cp, cs, t, y, r, u, internals, work):
     internals[7] = wdx
     internals[8] = wdy
     internals[9] = wdz
+    return (f, -kR * eRx - kW * eWx, -kR * eRy - kW * eWy, -kR * eRz - kW * eWz, cx, cy, cz)
+
+
+@compiled
+def geometric_step(cp, cs, t, y, r, u, internals, work):
+    """One control step of the geometric tracking law (Lee, Leok & McClamroch 2010, (11)-(20)),
+    its moment mapped to the paper's inputs u1..u4 (see the module docstring). Stateless."""
+    f, nx, ny, nz, cx, cy, cz = geometric_law(cp, y, r, internals)
+    # Omega' = J^-1 (M - Omega x J Omega)
+    #        = J^-1 (-k_R e_R - k_Omega e_Omega) - Omega x (E^T Omega_d)
+    ap = nx / cp[GE_J] - cx
+    aq = ny / cp[GE_J + 1] - cy
+    ar = nz / cp[GE_J + 2] - cz
+    ddphi, ddtheta, ddpsi = euler_accelerations(
+        y[Y_EULER], y[Y_EULER + 1], y[Y_EULER_RATES], y[Y_EULER_RATES + 1],
+        y[Y_EULER_RATES + 2], ap, aq, ar)
+    u[0] = _clip(f / cp[GE_M], cp[GE_U1MIN], cp[GE_U1MAX])
+    u[1] = ddphi / cp[GE_L]
+    u[2] = ddtheta / cp[GE_L]
+    u[3] = ddpsi
+
+
+@compiled
+def geometric_wrench_step(cp, cs, t, y, r, u, internals, work):
+    """One control step of the geometric tracking law with its body wrench as the output
+    (``output = "wrench"``): u = [f, M] with the thrust f = A . R e3 [N] (clipped to m times
+    the u1 clip) and the moment of eq. (16) with Omega_d' = 0 [N m],
+
+        M = -k_R e_R - k_Omega e_Omega + Omega x J Omega - J (Omega x R^T R_d Omega_d),
+
+    J the model's diag(J1, J2, J3). Stateless."""
+    f, nx, ny, nz, cx, cy, cz = geometric_law(cp, y, r, internals)
+    m = cp[GE_M]
+    J1 = cp[GE_J]
+    J2 = cp[GE_J + 1]
+    J3 = cp[GE_J + 2]
+    Wx = y[Y_OMEGA]
+    Wy = y[Y_OMEGA + 1]
+    Wz = y[Y_OMEGA + 2]
+    gx, gy, gz = _cross(Wx, Wy, Wz, J1 * Wx, J2 * Wy, J3 * Wz)
+    u[0] = m * _clip(f / m, cp[GE_U1MIN], cp[GE_U1MAX])
+    u[1] = nx + gx - J1 * cx
+    u[2] = ny + gy - J2 * cy
+    u[3] = nz + gz - J3 * cz
 
 
 class GeometricParams(Controller):
@@ -269,3 +308,26 @@ class GeometricParams(Controller):
         cp[GE_U1MIN] = self.u1_min_g * model.g
         cp[GE_U1MAX] = self.u1_max_g * model.g
         return cp, np.zeros(0)
+
+
+class GeometricWrenchParams(GeometricParams):
+    """The geometric tracking law of `GeometricParams` (the same keys and defaults) with its body
+    wrench as the output (``output = "wrench"``, `geometric_wrench_step`): thrust [N] and the
+    moment M of eq. (16) [N m], gyroscopic term included, which enter a rigid body's actuator
+    chain at the allocation, skipping the conversion to the paper's u. On the paper's plant
+    the wrench is mapped back to u through the model (eq. (4), (8)-(10)); there it differs
+    from kind "geometric", whose u realises the body angular acceleration through the
+    Euler-angle kinematics of that plant (module docstring).
+
+    Attributes
+    ----------
+    kind : str
+        "geometric-wrench".
+    (the rest)
+        As `GeometricParams`.
+    """
+
+    kind: Literal["geometric-wrench"] = "geometric-wrench"
+
+    step: ClassVar = geometric_wrench_step
+    output: ClassVar[str] = "wrench"

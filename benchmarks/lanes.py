@@ -59,9 +59,10 @@ def batch_table(runs, duration, repeats):
         run_batch(sc, range(4), lanes=False)
         row = {"scenario": name + (" (rigid-body)" if ov else ""), "runs": runs,
                "duration": duration}
-        for label, kw in [("lanes_1t", dict(threads=1)), ("scalar_1t", dict(threads=1, lanes=False)),
+        for label, kw in [("lanes_1t", dict(threads=1)),
+                          ("scalar_1t", dict(threads=1, lanes=False)),
                           ("lanes", {}), ("scalar", dict(lanes=False))]:
-            wall, cpu = _best(lambda kw=kw: run_batch(sc, range(runs), **kw), repeats)
+            wall, cpu = _best(lambda kw=kw, sc=sc: run_batch(sc, range(runs), **kw), repeats)
             row[label] = {"wall": wall, "cpu": cpu, "msteps_per_s": steps / wall / 1e6,
                           "ns_per_step_cpu": cpu / steps * 1e9}
         rows.append(row)
@@ -127,10 +128,14 @@ def stage_table(repeats):
     out = []
     for n in (1, 2, 4, 8, 16, 32):
         reps = max(200000 // n, 1000)
-        pl = _best(lambda: _plant_lanes(X, XN, CMD, WIND, ki.plant_p, reps, n), repeats)[1]
-        ps = _best(lambda: _plant_scalar(X.copy(), CMD, ki.plant_p, reps, n), repeats)[1]
-        cl = _best(lambda: _smc_lanes(ki.ctrl_p, CS, Y, r, U, INT, W, reps, n), repeats)[1]
-        cs = _best(lambda: _smc_scalar(ki.ctrl_p, CS, Y, r, U, INT, W, reps, n), repeats)[1]
+        pl = _best(lambda reps=reps, n=n: _plant_lanes(X, XN, CMD, WIND, ki.plant_p, reps, n),
+                   repeats)[1]
+        ps = _best(lambda reps=reps, n=n: _plant_scalar(X.copy(), CMD, ki.plant_p, reps, n),
+                   repeats)[1]
+        cl = _best(lambda reps=reps, n=n: _smc_lanes(ki.ctrl_p, CS, Y, r, U, INT, W, reps, n),
+                   repeats)[1]
+        cs = _best(lambda reps=reps, n=n: _smc_scalar(ki.ctrl_p, CS, Y, r, U, INT, W, reps, n),
+                   repeats)[1]
         out.append({"lanes": n,
                     "plant_lanes_ns": pl / (2 * reps * n) * 1e9,
                     "plant_scalar_ns": ps / (2 * reps * n) * 1e9,

@@ -38,6 +38,8 @@ def _same(a, b):
     ("paper-asmc-noise", {}, LANES + 5),           # a full group and a partial one
     ("paper-fl-noise", {}, 9),
     ("paper-asmc", {"plant.rotor_force_limits": [0.0, 40.0]}, 6),   # the actuator chain clips
+    ("paper-asmc-noise", {"sim.delay_steps": 3}, 5),                 # a computation delay
+    ("paper-geometric", {"controller": {"kind": "geometric-wrench"}}, 4),   # a wrench output
 ])
 def test_a_batch_in_lanes_is_its_runs_alone(name, overrides, n):
     sc = quadctl.load_scenario(name, {"sim.duration": 2.0, **overrides})

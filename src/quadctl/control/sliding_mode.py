@@ -29,7 +29,6 @@ estimates stay at zero.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from quadctl._jit import LANES, hot

@@ -32,8 +32,9 @@ from quadctl.plant.interface import plant_advance, plant_advance_lanes, plant_st
 from quadctl.reference.smoothstep import N_REF, reference_at
 from quadctl.sensors.estimation import N_SENSOR_STATE
 from quadctl.sim.kernel import (
-    M_T_END, N_METRICS, SP_DT, SP_NCTRL, SP_NINT, SP_NSUB, SP_WIND, STATUS_COMPLETED, apply,
-    controller_step, draw_wind, metrics_init, sense,
+    M_T_END, N_METRICS, SP_DELAY, SP_DT, SP_NCTRL, SP_NINT, SP_NSUB, SP_WIND, STATUS_COMPLETED,
+    apply, controller_output, controller_step, delay_command, delay_init, draw_wind,
+    metrics_init, sense,
 )
 from quadctl.wind.models import N_WIND_STATE, wind_init
 
@@ -103,7 +104,8 @@ def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
            np.zeros((N_SENSOR_STATE, LANES)), np.zeros((4, LANES)), np.zeros((6, LANES)),
            np.zeros((n_int, LANES)), np.zeros((max(n_work, 1), LANES)),
            np.zeros((N_WIND_STATE, LANES)), np.ones(n, dtype=np.bool_), empty,
-           np.zeros((ctrl_s0.size, LANES)))
+           np.zeros((ctrl_s0.size, LANES)),
+           np.zeros((4 * max(int(sim_p[SP_DELAY]), 1), LANES)))
     status[:n] = st
     rows[:n] = rw
     metrics[:n] = m
@@ -124,13 +126,13 @@ def _end(lane, status, t, st, m, active):
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
 def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, wind_rngs,
            wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, m, fx, fu, fi, CMD, WIND, r, Y, S,
-           U, E, INT, W, WS, active, empty, CS0):
+           U, E, INT, W, WS, active, empty, CS0, Q):
     """The lock-step loop of `run_lanes`, with its scratch arrays passed in by it and borrowed
     (`quadctl._jit.borrow`): structure of arrays, column l of X, XN (state), CMD (the plant's
     command), WIND, Y (measurement), S (sensor state), U (controller output), E (noise), INT,
     W, WS, CS (controller internals, work and state, wind state) for lane l, each with LANES
-    columns (CS0: the controller states before the step); row l of m, fx, fu, fi (metrics,
-    final row) and entry l of st, rw, active."""
+    columns (CS0: the controller states before the step; Q: the queues of a computation
+    delay); row l of m, fx, fu, fi (metrics, final row) and entry l of st, rw, active."""
     X = borrow(X)
     XN = borrow(XN)
     rngs = borrow(rngs)
@@ -162,7 +164,10 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
     active = borrow(active)
     empty = borrow(empty)
     CS0 = borrow(CS0)
+    Q = borrow(Q)
     n_cs = CS.shape[0]
+    n_delay = int(sim_p[SP_DELAY])
+    output = controller_output(ctrl_key)
     dt = sim_p[SP_DT]
     n_sub = int(sim_p[SP_NSUB])
     Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
@@ -172,6 +177,8 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
         metrics_init(m[lane])
         if sim_p[SP_WIND] != 0.0:
             wind_init(wind_rngs[lane], wind_p, WS[:, lane])
+        if n_delay != 0:
+            delay_init(Q[:, lane], sim_p)
     n_active = n
     for k in range(n_ctrl + 1):
         t = k * Tc
@@ -201,12 +208,14 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
                     CS[i, lane] = CS0[i, lane]
             controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r, U[:, lane],
                             INT[:, lane], W[:, lane])
-        # The wind, the actuator chain, the metrics.
+        # The computation delay, the wind, the actuator chain, the metrics.
         for lane in range(n):
             if not active[lane]:
                 continue
+            if n_delay != 0:
+                delay_command(k, U[:, lane], Q[:, lane], n_delay)
             wind = draw_wind(k, wind_rngs[lane], wind_p, WS[:, lane], sim_p)
-            status = apply(plant_key, k, plant_state(plant_key, X[:, lane]), U[:, lane],
+            status = apply(plant_key, output, k, plant_state(plant_key, X[:, lane]), U[:, lane],
                            CMD[:, lane], wind, plant_p, r, Y[:, lane], INT[:, lane], sim_p,
                            False, empty, empty, empty, empty, empty, empty, m[lane], fx[lane],
                            fu[lane], fi[lane])

@@ -93,6 +93,13 @@ LANES = 32
 hot = njit(cache=True, inline="always", error_model=ERROR_MODEL)
 
 
+@hot
+def lane(row, col):
+    """Index of (row, col) in the flat view (``a.reshape(-1)``) of a lane group's (rows, LANES)
+    array: with the row length a constant, LLVM knows the strides of a loop over the lanes."""
+    return row * LANES + col
+
+
 def borrow(obj):
     """A view of the array (or numpy Generator, or tuple of either) `obj` that numba's runtime
     does not count.

@@ -31,7 +31,8 @@ from __future__ import annotations
 
 
 import numpy as np
-from quadctl._jit import LANES, hot
+from quadctl._jit import hot
+from quadctl._jit import lane as at
 from quadctl._vecmath import sincos, sincos_lanes
 from scipy.linalg import expm
 
@@ -218,45 +219,39 @@ def _store(a, v):
 
 
 @hot
-def _lane(row, lane):
-    """Index of (row, lane) in the flat view of a lane group's (rows, LANES) array."""
-    return row * LANES + lane
-
-
-@hot
 def _put_state(flat, lane, v):
     """Column `lane` of a lane group's (N_SM_STATE, LANES) array (its flat view) <- v, with
     constant indices (a loop over a tuple would index it with a `switch`, which LLVM's loop
     vectoriser does not take)."""
-    flat[_lane(0, lane)] = v[0]
-    flat[_lane(1, lane)] = v[1]
-    flat[_lane(2, lane)] = v[2]
-    flat[_lane(3, lane)] = v[3]
-    flat[_lane(4, lane)] = v[4]
-    flat[_lane(5, lane)] = v[5]
-    flat[_lane(6, lane)] = v[6]
+    flat[at(0, lane)] = v[0]
+    flat[at(1, lane)] = v[1]
+    flat[at(2, lane)] = v[2]
+    flat[at(3, lane)] = v[3]
+    flat[at(4, lane)] = v[4]
+    flat[at(5, lane)] = v[5]
+    flat[at(6, lane)] = v[6]
 
 
 @hot
 def _put_internals(flat, lane, v):
     """Column `lane` of a lane group's (17, LANES) internals (flat view) <- v."""
-    flat[_lane(0, lane)] = v[0]
-    flat[_lane(1, lane)] = v[1]
-    flat[_lane(2, lane)] = v[2]
-    flat[_lane(3, lane)] = v[3]
-    flat[_lane(4, lane)] = v[4]
-    flat[_lane(5, lane)] = v[5]
-    flat[_lane(6, lane)] = v[6]
-    flat[_lane(7, lane)] = v[7]
-    flat[_lane(8, lane)] = v[8]
-    flat[_lane(9, lane)] = v[9]
-    flat[_lane(10, lane)] = v[10]
-    flat[_lane(11, lane)] = v[11]
-    flat[_lane(12, lane)] = v[12]
-    flat[_lane(13, lane)] = v[13]
-    flat[_lane(14, lane)] = v[14]
-    flat[_lane(15, lane)] = v[15]
-    flat[_lane(16, lane)] = v[16]
+    flat[at(0, lane)] = v[0]
+    flat[at(1, lane)] = v[1]
+    flat[at(2, lane)] = v[2]
+    flat[at(3, lane)] = v[3]
+    flat[at(4, lane)] = v[4]
+    flat[at(5, lane)] = v[5]
+    flat[at(6, lane)] = v[6]
+    flat[at(7, lane)] = v[7]
+    flat[at(8, lane)] = v[8]
+    flat[at(9, lane)] = v[9]
+    flat[at(10, lane)] = v[10]
+    flat[at(11, lane)] = v[11]
+    flat[at(12, lane)] = v[12]
+    flat[at(13, lane)] = v[13]
+    flat[at(14, lane)] = v[14]
+    flat[at(15, lane)] = v[15]
+    flat[at(16, lane)] = v[16]
 
 
 @hot
@@ -272,16 +267,16 @@ def smc_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     us = U.reshape(-1)
     it = INT.reshape(-1)
     for i in range(n):
-        yt = (ys[_lane(0, i)], ys[_lane(1, i)], ys[_lane(2, i)], ys[_lane(3, i)],
-              ys[_lane(4, i)], ys[_lane(5, i)], ys[_lane(6, i)], ys[_lane(7, i)],
-              ys[_lane(8, i)], ys[_lane(9, i)], ys[_lane(10, i)], ys[_lane(11, i)])
-        st = (ss[_lane(0, i)], ss[_lane(1, i)], ss[_lane(2, i)], ss[_lane(3, i)],
-              ss[_lane(4, i)], ss[_lane(5, i)], ss[_lane(6, i)])
+        yt = (ys[at(0, i)], ys[at(1, i)], ys[at(2, i)], ys[at(3, i)],
+              ys[at(4, i)], ys[at(5, i)], ys[at(6, i)], ys[at(7, i)],
+              ys[at(8, i)], ys[at(9, i)], ys[at(10, i)], ys[at(11, i)])
+        st = (ss[at(0, i)], ss[at(1, i)], ss[at(2, i)], ss[at(3, i)],
+              ss[at(4, i)], ss[at(5, i)], ss[at(6, i)])
         c = sincos_lanes(yt[3])[1] * sincos_lanes(yt[4])[1]
         uu, iv, st = smc_law(cp, st, yt, rt, c)
-        us[_lane(0, i)] = uu[0]
-        us[_lane(1, i)] = uu[1]
-        us[_lane(2, i)] = uu[2]
-        us[_lane(3, i)] = uu[3]
+        us[at(0, i)] = uu[0]
+        us[at(1, i)] = uu[1]
+        us[at(2, i)] = uu[2]
+        us[at(3, i)] = uu[3]
         _put_state(ss, i, st)
         _put_internals(it, i, iv)

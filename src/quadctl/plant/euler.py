@@ -10,7 +10,8 @@ controller's model (eq. (4) and eqs. (8)-(10)) and then takes the same chain.
 
 from __future__ import annotations
 
-from quadctl._jit import LANES, hot
+from quadctl._jit import hot
+from quadctl._jit import lane as at
 from quadctl.plant.interface import register_plant
 from quadctl.plant.model import (
     attitude_trig, attitude_trig_lanes, derivative_trig, ground_effect, limit_rotor_forces,
@@ -63,12 +64,6 @@ def _rk4(trig, shift, x, u, p, h):
     x4 = _axpy(x, h, k3)
     k4 = derivative_trig(x4, shift(tr, x4, h * k3[3], h * k3[4], h * k3[5]), u, p)
     return _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
-
-
-@hot
-def _lane(row, lane):
-    """Index of (row, lane) in the flat view of a lane group's (rows, LANES) array."""
-    return row * LANES + lane
 
 
 @hot
@@ -172,29 +167,30 @@ def euler_advance(t, x, cmd, wind, p, h):
 def euler_advance_lanes(t, X, XN, CMD, WIND, p, h, n):
     """`euler_advance` for lanes 0..n-1 (`quadctl.plant.interface`): one loop over the lanes
     whose body, `rk4_step_lanes`, LLVM compiles to SIMD instructions. The arrays are read
-    through flat views with the constant row length LANES (`_lane`), so that LLVM sees unit
-    strides and needs no overlap checks between the rows of one array (docs/engine.md)."""
+    through flat views with the constant row length LANES (`quadctl._jit.lane`), so that LLVM
+    sees unit strides and needs no overlap checks between the rows of one array
+    (docs/engine.md)."""
     xs = X.reshape(-1)
     xn = XN.reshape(-1)
     cs = CMD.reshape(-1)
     for i in range(n):
-        x = (xs[_lane(0, i)], xs[_lane(1, i)], xs[_lane(2, i)], xs[_lane(3, i)],
-             xs[_lane(4, i)], xs[_lane(5, i)], xs[_lane(6, i)], xs[_lane(7, i)],
-             xs[_lane(8, i)], xs[_lane(9, i)], xs[_lane(10, i)], xs[_lane(11, i)])
-        u = (cs[_lane(0, i)], cs[_lane(1, i)], cs[_lane(2, i)], cs[_lane(3, i)])
+        x = (xs[at(0, i)], xs[at(1, i)], xs[at(2, i)], xs[at(3, i)],
+             xs[at(4, i)], xs[at(5, i)], xs[at(6, i)], xs[at(7, i)],
+             xs[at(8, i)], xs[at(9, i)], xs[at(10, i)], xs[at(11, i)])
+        u = (cs[at(0, i)], cs[at(1, i)], cs[at(2, i)], cs[at(3, i)])
         x = rk4_step_lanes(t, x, u, p, h)
-        xn[_lane(0, i)] = x[0]
-        xn[_lane(1, i)] = x[1]
-        xn[_lane(2, i)] = x[2]
-        xn[_lane(3, i)] = x[3]
-        xn[_lane(4, i)] = x[4]
-        xn[_lane(5, i)] = x[5]
-        xn[_lane(6, i)] = x[6]
-        xn[_lane(7, i)] = x[7]
-        xn[_lane(8, i)] = x[8]
-        xn[_lane(9, i)] = x[9]
-        xn[_lane(10, i)] = x[10]
-        xn[_lane(11, i)] = x[11]
+        xn[at(0, i)] = x[0]
+        xn[at(1, i)] = x[1]
+        xn[at(2, i)] = x[2]
+        xn[at(3, i)] = x[3]
+        xn[at(4, i)] = x[4]
+        xn[at(5, i)] = x[5]
+        xn[at(6, i)] = x[6]
+        xn[at(7, i)] = x[7]
+        xn[at(8, i)] = x[8]
+        xn[at(9, i)] = x[9]
+        xn[at(10, i)] = x[10]
+        xn[at(11, i)] = x[11]
 
 
 @hot

@@ -19,7 +19,7 @@ from quadctl._vecmath import SINCOS_MAX
 from quadctl.plant.euler import euler_advance_lanes, rk4_step
 from quadctl.plant.model import SHIFT_MAX
 from quadctl.sim import kernel
-from quadctl.sim.batch import _tasks, run_batch
+from quadctl.sim.batch import MIN_GROUP, _tasks, run_batch
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "controllers"
 
@@ -37,9 +37,9 @@ def _same(a, b):
 @pytest.mark.parametrize("name, overrides, n", [
     ("paper-asmc-noise", {}, LANES + 5),           # a full group and a partial one
     ("paper-fl-noise", {}, 9),
-    ("paper-asmc", {"plant.rotor_force_limits": [0.0, 40.0]}, 6),   # the actuator chain clips
-    ("paper-asmc-noise", {"sim.delay_steps": 3}, 5),                 # a computation delay
-    ("paper-geometric", {"controller": {"kind": "geometric-wrench"}}, 4),   # a wrench output
+    ("paper-asmc", {"plant.rotor_force_limits": [0.0, 40.0]}, 9),   # the actuator chain clips
+    ("paper-asmc-noise", {"sim.delay_steps": 3}, 9),                 # a computation delay
+    ("paper-geometric", {"controller": {"kind": "geometric-wrench"}}, 9),   # a wrench output
 ])
 def test_a_batch_in_lanes_is_its_runs_alone(name, overrides, n):
     sc = quadctl.load_scenario(name, {"sim.duration": 2.0, **overrides})
@@ -69,7 +69,7 @@ def test_lanes_that_end_early_do_not_change_the_others():
 
 def test_a_user_controller_flies_in_lanes():
     sc = quadctl.load_scenario(EXAMPLES / "pd_hover.toml", {"sim.duration": 1.0})
-    _same(run_batch(sc, range(5)), run_batch(sc, range(5), lanes=False))
+    _same(run_batch(sc, range(9)), run_batch(sc, range(9), lanes=False))
 
 
 def test_angles_beyond_the_polynomial_are_recomputed_with_libm():
@@ -81,9 +81,9 @@ def test_angles_beyond_the_polynomial_are_recomputed_with_libm():
         "sim.duration": 0.5, "mission.psi_d": psi,
         "mission.start_attitude_deg": [30.0, 30.0, math.degrees(psi)]})
     assert abs(sc.mission.initial_state()[5]) > SINCOS_MAX
-    a = run_batch(sc, range(6))
+    a = run_batch(sc, range(9))
     assert (a.status_code == 0).all()
-    _same(a, run_batch(sc, range(6), lanes=False))
+    _same(a, run_batch(sc, range(9), lanes=False))
 
 
 def test_the_plant_lane_loop_is_rk4_step_or_nan():
@@ -114,9 +114,9 @@ def test_the_plant_lane_loop_is_rk4_step_or_nan():
 
 def test_tasks_group_runs_of_one_scenario():
     a, b = object(), object()
-    kis = [a] * (LANES + 6) + [b] * 2 + [a] * 4
+    kis = [a] * (LANES + MIN_GROUP) + [b] * 2 + [a] * (MIN_GROUP - 1)
     tasks = _tasks(kis, lanes=True)
-    assert [len(t) for t in tasks] == [LANES, 6, 1, 1, 4]
+    assert [len(t) for t in tasks] == [LANES, MIN_GROUP] + [1] * (MIN_GROUP + 1)
     assert sum(tasks, []) == list(range(len(kis)))
     assert [len(t) for t in _tasks(kis, lanes=False)] == [1] * len(kis)
 
@@ -128,13 +128,13 @@ def test_the_lane_loop_is_its_own_python_source(tmp_path):
         "import json, numpy as np, quadctl\n"
         "from quadctl.sim.batch import run_batch\n"
         "sc = quadctl.load_scenario('paper-asmc-noise', {'sim.duration': 0.05})\n"
-        "b = run_batch(sc, range(5), parallel=False)\n"
+        "b = run_batch(sc, range(8), parallel=False)\n"
         "print(json.dumps([b.kernel_metrics.tolist(), b.final_x.tolist()]))\n")
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True, timeout=600)
     km, fx = json.loads(out.stdout)
     sc = quadctl.load_scenario("paper-asmc-noise", {"sim.duration": 0.05})
-    b = run_batch(sc, range(5), parallel=False)
+    b = run_batch(sc, range(8), parallel=False)
     assert np.array_equal(np.array(km), b.kernel_metrics)
     assert np.array_equal(np.array(fx), b.final_x)

@@ -208,8 +208,10 @@ def run_batch(scenarios, seeds: Sequence[int], *, parallel: bool = True,
 
 
 # Smallest lane group worth running in lanes (below it, each run takes the scalar loop; the
-# results are the same bits either way).
-MIN_GROUP = 4
+# results are the same bits either way): the lane loops run in vectors of 8, and with fewer
+# lanes than that only their scalar remainder runs, slower than the scalar loop
+# (benchmarks/lanes.py).
+MIN_GROUP = 8
 
 
 def _tasks(kis, *, lanes: bool) -> list[list[int]]:

@@ -186,7 +186,9 @@ def test_interrupted_sweep_says_what_is_saved_and_resumes(warm, tmp_path):
 
 def test_a_second_sweep_into_the_same_folder_is_refused_and_a_killed_ones_lock_taken_over(
         warm, tmp_path):
-    small = (*SWEEP[:3], "60", *SWEEP[4:])
+    # Long enough (600 runs, several seconds in lane groups) that the first sweep is still
+    # running, and holding its lock, when it is stopped.
+    small = (*SWEEP[:3], "600", *SWEEP[4:])
     first = quadctl(*small, cwd=tmp_path)
     assert wait_for(lambda: lock_path(tmp_path / "s").exists(), first, "the lock")
     first.send_signal(signal.SIGSTOP)            # holds the lock for as long as we need

@@ -341,3 +341,166 @@ def test_fig12_says_what_it_shows(asmc_noise):
     fig = F.paper_figure_build(12, asmc_noise)
     assert spec.note.split()[0] in fig._suptitle.get_text()
     assert "finding F1" in fig._suptitle.get_text().replace("\n", " ")
+
+
+# ---------------------------------------------------------------- issue #14: writing figures fast
+
+def _pixels(path):
+    with Image.open(path) as im:
+        return np.asarray(im.convert("RGBA"))
+
+
+def _plain_savefig(fig, path):
+    """What save_figure did before issue #14: savefig with the figure's layout engine."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from quadctl.plotting import style
+
+    with style.context():
+        FigureCanvasAgg(fig)
+        fig.savefig(path, format="png", dpi=style.DPI)
+
+
+@pytest.mark.parametrize("build", ["states", "inputs", "path_3d"])
+def test_one_layout_gives_the_same_png_pixel_for_pixel(asmc_noise, tmp_path, build):
+    """Laid out once for every format, the PNG is the one savefig's own two-pass layout draws,
+    and the figure keeps its layout engine."""
+    from quadctl.plotting import render
+
+    fig = getattr(F, build)(asmc_noise)
+    engine = fig.get_layout_engine()
+    render.write_figure(fig, tmp_path / "once", ("png", "svg"))
+    assert fig.get_layout_engine() is engine
+    _plain_savefig(getattr(F, build)(asmc_noise), tmp_path / "plain.png")
+    np.testing.assert_array_equal(_pixels(tmp_path / "once.png"), _pixels(tmp_path / "plain.png"))
+    assert "<svg" in (tmp_path / "once.svg").read_text()[:2000]
+
+
+def test_a_batch_writes_the_figures_of_a_serial_run(asmc, fl, tmp_path):
+    """Figures queued in a batch and written by forked workers are those written one by one;
+    the paths are known when queued, the files exist when the batch ends."""
+    from quadctl.plotting import render
+
+    serial = F.run_figures(asmc, tmp_path / "serial")
+    serial.append(F.paper_figure(4, fl, tmp_path / "serial"))
+    with render.batch(workers=2) as b:
+        paths = F.paper_figure(4, fl, tmp_path / "batch")
+        assert F.compare_runs({"fl": fl}, ("z",), path=tmp_path / "batch" / "cmp") is None
+        assert paths == [tmp_path / "batch" / "fig04_fl_states.png"] and not paths[0].exists()
+        assert len(b.jobs) == 2
+    assert paths[0].is_file() and (tmp_path / "batch" / "cmp.png").is_file()
+    np.testing.assert_array_equal(_pixels(paths[0]), _pixels(serial[-1][0]))
+    for p in serial[:-1]:       # run_figures opens its own batch: side by side, same pixels
+        _valid_png(p)
+
+
+def test_a_batch_raises_a_workers_error_and_writes_nothing_when_its_block_raises(fl, tmp_path):
+    from quadctl.plotting import render
+
+    with pytest.raises(ValueError, match="no run has the signal"):
+        with render.batch(workers=2):
+            F.paper_figure(3, fl, tmp_path / "a")
+            F.compare_runs({"fl": fl}, ("no_such_signal",), path=tmp_path / "a" / "bad")
+    assert not list(tmp_path.rglob("*.part"))
+    with pytest.raises(KeyError):
+        with render.batch(workers=2):
+            F.paper_figure(3, fl, tmp_path / "b")
+            raise KeyError("stop")
+    assert not (tmp_path / "b").exists()
+
+
+def test_an_unchanged_figure_is_copied_from_the_reuse_directory(fl, asmc, tmp_path, monkeypatch):
+    """The PNG carries the hash of what it was drawn from; a later batch with reuse= copies
+    the figures whose inputs, formats and code are unchanged and draws the others."""
+    from quadctl.plotting import render
+
+    with render.batch(workers=1, reuse=tmp_path / "nothing-there"):
+        F.paper_figure(4, fl, tmp_path / "old", formats=("png", "svg"))
+        F.compare_runs({"fl": fl}, ("z",), path=tmp_path / "old" / "cmp", formats=("png",))
+    key = render.png_key(tmp_path / "old" / "fig04_fl_states.png")
+    assert key == render.figure_key("paper_figure", 4, fl, None, ("png", "svg"))
+    built = []
+    real = F.paper_figure_build
+    monkeypatch.setattr(F, "paper_figure_build", lambda *a, **k: built.append(a) or real(*a, **k))
+    with render.batch(workers=1, reuse=tmp_path / "old"):
+        F.paper_figure(4, fl, tmp_path / "new", formats=("png", "svg"))       # unchanged
+        F.paper_figure(7, asmc, tmp_path / "new", formats=("png", "svg"))     # not there
+        F.compare_runs({"fl": fl}, ("x",), path=tmp_path / "new" / "cmp", formats=("png",))
+    assert [a[0] for a in built] == [7]
+    for name in ("fig04_fl_states.png", "fig04_fl_states.svg"):
+        assert (tmp_path / "new" / name).read_bytes() == (tmp_path / "old" / name).read_bytes()
+    assert render.png_key(tmp_path / "new" / "cmp.png") != render.png_key(tmp_path / "old" /
+                                                                            "cmp.png")
+    # Another run, or a changed array of the same run, is another key.
+    other = quadctl.simulate(quadctl.load_scenario("paper-fl", overrides={"sim.duration": 2.0}))
+    assert render.figure_key("paper_figure", 4, other, None, ("png",)) != \
+        render.figure_key("paper_figure", 4, fl, None, ("png",))
+    assert render.result_digest(other) != render.result_digest(fl)
+
+
+def test_a_painter_process_runs_the_call_it_is_sent_and_raises_its_error():
+    from quadctl.plotting.render import Painter
+
+    with Painter.start(("quadctl.plotting.figures",)) as p:
+        p.send("quadctl.plotting.figures:paper_figure_name", 4)
+        assert p.result() == "fig04_fl_states"
+    with Painter.start() as p:
+        p.send("quadctl.plotting.figures:paper_figure_name", 99)
+        with pytest.raises(ValueError, match="numbered 3-13"):
+            p.result()
+
+
+def _nap(x):
+    import time
+
+    time.sleep(0.2)
+    return x * x
+
+
+def _die_at_3(x):
+    import os
+    import signal
+
+    if x == 3:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+def test_fork_map_keeps_order_and_leaves_no_worker_behind():
+    """In order; a worker killed is an error, not a hang; Ctrl-C stops every worker."""
+    import multiprocessing
+    import signal
+    import threading
+
+    from quadctl.plotting import render
+    from quadctl.plotting.render import fork_map
+
+    assert threading.active_count() == 1, "a thread runs: fork_map would not fork"
+    forked = []
+    real = render._forked
+
+    def counted(*args):
+        forked.append(1)
+        return real(*args)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(render, "_forked", counted)
+        assert list(fork_map(_nap, range(6), workers=2)) == [x * x for x in range(6)]
+        assert multiprocessing.active_children() == []
+        with pytest.raises(RuntimeError, match="worker process died"):   # not a hang
+            list(fork_map(_die_at_3, range(6), workers=2))
+        assert multiprocessing.active_children() == []
+
+        def interrupt(signum, frame):
+            raise KeyboardInterrupt
+
+        previous = signal.signal(signal.SIGALRM, interrupt)     # no thread: fork stays safe
+        signal.setitimer(signal.ITIMER_REAL, 0.5)
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                list(fork_map(_nap, range(40), workers=2))
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+        assert multiprocessing.active_children() == []
+    assert forked == [1, 1, 1]

@@ -18,6 +18,7 @@ import re
 from html.parser import HTMLParser
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 from PIL import Image
@@ -408,3 +409,58 @@ def test_a_directory_that_is_not_a_report_is_refused_and_kept(tmp_path, monkeypa
         assert res.exit_code == 2, out
         assert "current directory" in res.output or "not a quadctl report" in res.output
     assert (user / "thesis.tex").read_text() == "precious"
+
+
+# ---------------------------------------------------------------------------------------------
+# Issue #14: the study in worker processes, figures reused
+
+
+def test_the_study_shared_out_to_workers_is_the_study_run_one_by_one(monkeypatch):
+    """Every run has its own seed: forked workers give the summaries, the kept results and the
+    progress messages of the runs made one after the other."""
+    short = {"sim.duration": 3.0}
+    monkeypatch.setattr(reproduce_module, "study_scenarios",
+                        lambda: ["paper-fl", "paper-asmc-noise", "paper-fl-noise-raw"])
+    monkeypatch.setattr(reproduce_module, "RATE_STUDY_HZ", (1000.0, 100.0))
+    monkeypatch.setattr(reproduce_module, "FILTER_STUDY_TAU", (0.02, "raw"))
+    monkeypatch.setattr(reproduce_module, "load_scenario",
+                        lambda name, over=None: quadctl.load_scenario(name, {**short,
+                                                                             **(over or {})}))
+    said = {1: [], 2: []}
+    studies = {n: reproduce_module.run_study(2, league=False, workers=n,
+                                             progress=lambda *a, n=n: said[n].append(a))
+               for n in (1, 2)}
+    one, two = studies[1], studies[2]
+    assert said[1] == said[2] and len(said[1]) == 3 + 2 + 2 + 1
+    assert json.dumps(one.summaries) == json.dumps(two.summaries)
+    assert json.dumps([one.rate_study, one.filter_study]) == \
+        json.dumps([two.rate_study, two.filter_study])
+    assert list(one.results) == list(two.results) == list(one.summaries)
+    for name, r in one.results.items():
+        for field in ("t", "x", "u", "internals", "measurement", "kernel_metrics"):
+            np.testing.assert_array_equal(getattr(two.results[name], field), getattr(r, field))
+
+
+def test_a_second_report_copies_the_figures_that_did_not_change(tmp_path, cached_study,
+                                                                monkeypatch):
+    """Into the same directory, a figure whose runs and code are unchanged is copied from the
+    report being replaced (its PNG carries the hash of what it shows), not drawn again."""
+    from quadctl.plotting.render import KEY_CHUNK, png_key
+
+    out = tmp_path / "again"
+    assert invoke_on(cached_study, monkeypatch, "--out", str(out), "--formats", "png",
+                     "--seeds", str(N_SEEDS)).exit_code == 0
+    fig4 = out / "figures" / "fig04_fl_states.png"
+    key = png_key(fig4)
+    assert key and len(key) == 64
+    # Stand-in with the same key: copied as it is, so a copy is told from a new drawing.
+    from PIL import Image, PngImagePlugin
+
+    info = PngImagePlugin.PngInfo()
+    info.add_text(KEY_CHUNK, key)
+    Image.new("RGB", (400, 300), "white").save(fig4, pnginfo=info)
+    assert invoke_on(cached_study, monkeypatch, "--out", str(out), "--formats", "png",
+                     "--seeds", str(N_SEEDS)).exit_code == 0
+    with Image.open(fig4) as im:
+        assert im.size == (400, 300)
+    check_png(out / "figures" / "fig05_fl_inputs.png")

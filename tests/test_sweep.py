@@ -385,3 +385,152 @@ def test_key_streams_never_coincide_with_run_noise_streams():
     assert not np.array_equal(a, key_seed_sequence(5, "plant.J1").generate_state(4))
     assert not np.array_equal(key_seed_sequence(1, key).generate_state(4),
                               key_seed_sequence(2**32, key).generate_state(4))
+
+
+# ------------------------------------------------------------------------------------------
+# Issue #14: a chunk's rows are built column by column
+
+
+def _rows_run_by_run(task):
+    """A chunk's table as it was built before issue #14: one dict per run, with the metrics of
+    `BatchResult.metrics(i)` (`summary_metrics` called run by run), then a DataFrame."""
+    from quadctl.analysis.metrics import summary_metrics
+    from quadctl.experiments.sweep import (
+        PREFIX_COLUMNS, STATUS_COLUMNS, _column, build_scenario,
+    )
+    from quadctl.sim.batch import run_batch
+    from quadctl.sim.kernel import N_METRICS
+
+    runs, seeds, values = task["runs"], task["seeds"], task["values"]
+    keys = list(values)
+    sets = [tuple(kv) for kv in task["sets"]]
+    base = build_scenario(task["data"], sets, task["origin"])
+    empty = summary_metrics(np.zeros(N_METRICS), base.controller, np.full(12, np.nan),
+                            np.full(4, np.nan), np.full(len(base.controller.internals), np.nan))
+    scen = []
+    for j in range(len(runs)):
+        try:
+            scen.append(build_scenario(task["data"], sets + [(k, values[k][j]) for k in keys],
+                                       task["origin"]))
+        except ScenarioError as exc:
+            scen.append(exc)
+    ok = [j for j, s in enumerate(scen) if not isinstance(s, ScenarioError)]
+    batch = run_batch([scen[j] for j in ok], [seeds[j] for j in ok], parallel=False)
+    rows = []
+    for j in range(len(runs)):
+        row = {"run": runs[j], "seed": seeds[j], **{k: values[k][j] for k in keys}}
+        if isinstance(scen[j], ScenarioError):
+            row.update(status="invalid", reason=str(scen[j]), t_end=math.nan, **empty)
+        rows.append(row)
+    for b, j in enumerate(ok):
+        rows[j].update(status=batch.status(b), reason=batch.reason(b), t_end=batch.t_end(b))
+        rows[j].update(batch.metrics(b))
+    df = pd.DataFrame(rows)
+    df["run"] = df["run"].astype("int64")
+    df["seed"] = df["seed"].astype("int64")
+    for k in keys:
+        df[k] = _column(df[k], task["kinds"][k])
+    metric_cols = [c for c in df.columns if c not in (*PREFIX_COLUMNS, *keys, *STATUS_COLUMNS)]
+    for c in metric_cols + ["t_end"]:
+        df[c] = df[c].astype("float64")
+    return df[[*PREFIX_COLUMNS, *keys, *STATUS_COLUMNS, *metric_cols]]
+
+
+@pytest.mark.parametrize("scenario, sets, vary", [
+    # invalid draws (a negative mass) among completed runs of the adaptive controller
+    ("paper-asmc-noise", {"sim.duration": 1.0},
+     ["plant.mass=normal:0.6:1.2", "controller.C.2=list:5,8"]),
+    # diverging FL runs and invalid ones
+    ("paper-fl-noise-raw", {"sim.duration": 2.0}, ["plant.mass=normal:0.6:1.0"]),
+    # controllers with and without the sliding-mode metrics in one chunk, invalid rows of an FL
+    # base (no sliding-mode columns of their own)
+    ("paper-fl", {"sim.duration": 0.5},
+     ["controller.kind=list:asmc,fl,smc", "plant.mass=normal:1.0:1.5"]),
+    # strings and arrays
+    ("paper-asmc-noise", {"sim.duration": 0.5},
+     ["sensor.rates=list:raw,filtered", "mission.start=list:[10,10,20],[9.5,10,19]"]),
+])
+def test_chunk_rows_built_from_the_batch_arrays_equal_the_run_by_run_rows(scenario, sets, vary):
+    from quadctl.experiments.sweep import run_chunk
+
+    plan = plan_sweep(scenario, 12, vary=vary, sets=sets, seed=3, chunk_size=6)
+    for c in range(plan.n_chunks):
+        task = plan.task(c)
+        want, got = _rows_run_by_run(task), run_chunk(task, parallel=False)
+        pd.testing.assert_frame_equal(got, want)
+        assert got.equals(want)
+
+
+def test_metric_columns_agree_with_summary_metrics_without_falling_back(monkeypatch):
+    """The vectorised metrics check themselves against run 0 only: one per-run call."""
+    import quadctl
+    from quadctl.experiments.sweep import metric_columns
+    from quadctl.sim.batch import BatchResult, run_batch
+
+    scs = [quadctl.load_scenario(n, {"sim.duration": 1.0})
+           for n in ("paper-asmc-noise", "paper-fl", "paper-smc-noise")]
+    b = run_batch(scs * 2, range(6), parallel=False)
+    calls = []
+    real = BatchResult.metrics
+    monkeypatch.setattr(BatchResult, "metrics", lambda self, i: calls.append(i) or real(self, i))
+    cols = metric_columns(b)
+    assert calls == [0]
+    for i in range(6):
+        m = real(b, i)
+        assert [k for k in cols if k in m] == list(m)
+        for k, col in cols.items():
+            v = m.get(k, math.nan)
+            assert col[i] == v or (math.isnan(col[i]) and math.isnan(v)), (i, k)
+
+
+def test_replay_commands_of_a_chunk_equal_the_run_by_run_ones():
+    plan = small_plan(runs=9, sets={"sim.duration": 1.0, "sensor.rates": "raw"})
+    assert plan.replays(range(9)) == [plan.replay(i) for i in range(9)]
+
+
+def test_a_scenario_is_validated_once_per_distinct_override_set(monkeypatch, tmp_path):
+    import quadctl.experiments.sweep as sweep
+
+    calls = []
+    real = sweep.validate_scenario
+    monkeypatch.setattr(sweep, "validate_scenario", lambda d, o: calls.append(1) or real(d, o))
+    monkeypatch.setattr(sweep, "_SCENARIOS", type(sweep._SCENARIOS)())
+    plan = plan_sweep("paper-asmc", 12, vary=["controller.C.2=list:5,8"],
+                      sets={"sim.duration": 0.3}, chunk_size=3)
+    calls.clear()
+    run_sweep(plan, tmp_path / "s", progress=False, figures=False)
+    assert len(calls) == 3          # the sweep's own scenario and the two values of C.2
+
+
+def test_metric_columns_fall_back_to_the_run_by_run_metrics_when_they_disagree(monkeypatch):
+    """A metric added to `summary_metrics` and not to the vectorised columns is not lost."""
+    import quadctl
+    import quadctl.analysis.metrics as metrics
+    from quadctl.experiments.sweep import metric_columns
+    from quadctl.sim.batch import run_batch
+
+    b = run_batch(quadctl.load_scenario("paper-fl", {"sim.duration": 0.5}), range(3),
+                  parallel=False)
+    real = metrics.summary_metrics
+    monkeypatch.setattr(metrics, "summary_metrics",
+                        lambda km, *a: {**real(km, *a), "new_metric": km[0] + 1.0})
+    cols = metric_columns(b)
+    np.testing.assert_array_equal(cols["new_metric"], b.kernel_metrics[:, 0] + 1.0)
+    assert list(cols)[-1] == "new_metric"
+
+
+def test_runs_of_one_drawn_scenario_go_to_the_batch_side_by_side(monkeypatch):
+    """A list --vary alternates its values run by run; the chunk hands the batch the runs of
+    each value together, so that they fly in lane groups (and give the same rows)."""
+    import quadctl.sim.batch as batch
+    from quadctl.experiments.sweep import run_chunk
+
+    sizes = []
+    real = batch.run_group
+    monkeypatch.setattr(batch, "run_group",
+                        lambda ki, seeds, **kw: sizes.append(len(seeds)) or real(ki, seeds, **kw))
+    plan = plan_sweep("paper-asmc", 40, vary=["controller.C.2=list:5,8"],
+                      sets={"sim.duration": 0.3}, seed=1, chunk_size=40)
+    got = run_chunk(plan.task(0), parallel=False)
+    assert sorted(sizes) == [20, 20]
+    pd.testing.assert_frame_equal(got, _rows_run_by_run(plan.task(0)))

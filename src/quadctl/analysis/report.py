@@ -139,11 +139,15 @@ def write_report(study, out, *, thresholds=None, formats=("png", "svg"), started
     out = check_report_directory(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     from quadctl.experiments.outputs import temp_dir_beside
+    from quadctl.plotting.render import batch
 
     tmp = temp_dir_beside(out)
     try:
         claims = evaluate_claims(study.summaries, thresholds)
-        figures = _write_figures(study, tmp / "figures", formats, claims)
+        # Drawn side by side in worker processes; a figure unchanged since the report being
+        # replaced is copied from it.
+        with batch(reuse=out / "figures"):
+            figures = _write_figures(study, tmp / "figures", formats, claims)
         _write_runs(study, tmp / "runs")
         _write_claims_json(claims, tmp / "claims.json")
         metrics = _metric_rows(study)

@@ -5,6 +5,11 @@ Noise-free scenarios are deterministic and run once; scenarios with sensor noise
 can be rerun alone with `quadctl simulate NAME --seed S` (`rerun_command`). The first seed's full
 Result is kept for the figures; every run keeps its summary (`run_summary`: the numbers of
 summary.json and the metrics of its recorded time series), which is all the claims read.
+
+The runs are independent, so they are shared out to worker processes, one per core, forked
+from this one (each run's own seed fixes its noise: the study is the same as run one by one);
+where forking is not safe (`quadctl.plotting.render.fork_map`) they run one after the other
+here.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from dataclasses import dataclass, field
 from quadctl.analysis.claims import required_scenarios
 from quadctl.analysis.metrics import series_metrics
 from quadctl.experiments.loader import load_scenario
+from quadctl.plotting.render import fork_map
 from quadctl.sim.engine import simulate
 
 # Scenarios shown in the report beyond those the claims need.
@@ -71,11 +77,11 @@ def _seeds(scenario, n_seeds: int) -> range:
     return range(n_seeds) if scenario.sensor.noisy else range(1)
 
 
-def _mean_summary(name, scenario, n_seeds, extra) -> dict:
+def _mean_summary(name, scenario, n_seeds, extra, rows) -> dict:
+    """The row of the rate or filter study: `rows` are the runs' `Result.summary()`."""
     import numpy as np
 
     seeds = _seeds(scenario, n_seeds)
-    rows = [simulate(scenario, seed=s).summary() for s in seeds]
     keys = ("final_position_error_m", "max_tilt_deg_after_5s", "u1_rms_minus_g")
     out = {"label": name, **extra, "seeds": list(seeds),
            "completed": sum(r["status"] == "completed" for r in rows), "runs": len(rows)}
@@ -86,54 +92,88 @@ def _mean_summary(name, scenario, n_seeds, extra) -> dict:
 
 
 def run_study(n_seeds: int = 5, progress: Callable[[int, int, str], None] | None = None, *,
-              league: bool = True) -> Study:
-    """Run the whole study. `progress(done, total, what)` is called before each scenario.
-    `league` adds `quadctl compare`'s league of the paper's controllers and the baselines (the
-    report's "Beyond the paper" section)."""
+              league: bool = True, workers: int | None = None) -> Study:
+    """Run the whole study. `progress(done, total, what)` is called before each scenario's runs
+    are taken in. `league` adds `quadctl compare`'s league of the paper's controllers and the
+    baselines (the report's "Beyond the paper" section). `workers`: processes the runs are
+    shared out to (default: the cores available; 1 runs them all in this process)."""
     if n_seeds < 1:
         raise ValueError(f"n_seeds = {n_seeds}: must be at least 1")
+    from quadctl.experiments.sweep import single_threaded_blas
+
+    with single_threaded_blas():    # no BLAS threads spinning beside the runs (see there)
+        return _run_study(n_seeds, progress, league=league, workers=workers)
+
+
+def _run_study(n_seeds, progress, *, league, workers) -> Study:
     study = Study(n_seeds=n_seeds)
     names = study_scenarios()
     total = len(names) + len(RATE_STUDY_HZ) + len(FILTER_STUDY_TAU)
-    done = 0
+    # Every run of the study, in report order: (what it is part of, scenario, seed, keep).
+    groups = []
     for name in names:
         sc = load_scenario(name)
         seeds = _seeds(sc, n_seeds)
-        if progress:
-            progress(done, total, f"{name} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})")
         study.scenarios[name] = sc
-        study.summaries[name] = []
-        for s in seeds:
-            r = simulate(sc, seed=s)
-            study.summaries[name].append(run_summary(r))
-            if s == seeds[0]:
-                study.results[name] = r
-        done += 1
+        groups.append((f"{name} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})", sc,
+                       seeds, name))
     for hz in RATE_STUDY_HZ:
-        if progress:
-            progress(done, total, f"control-rate study: {RATE_STUDY_BASE} at {hz:g} Hz")
         over = {"sim.control_rate_hz": hz}
         sc = load_scenario(RATE_STUDY_BASE, over)
-        study.rate_study.append(_mean_summary(f"{hz:g} Hz", sc, n_seeds, {
-            "rate_hz": hz, "command": rerun_command(RATE_STUDY_BASE, over)}))
-        done += 1
+        groups.append((f"control-rate study: {RATE_STUDY_BASE} at {hz:g} Hz", sc,
+                       _seeds(sc, n_seeds), ("rate", hz, over)))
     for tau in FILTER_STUDY_TAU:
-        if progress:
-            progress(done, total, f"filter study at 100 Hz: tau_v = {tau}")
         over = {"sensor.rates": "raw"} if tau == "raw" else {"sensor.tau_v": tau}
         sc = load_scenario(FILTER_STUDY_BASE, over)
-        label = "raw difference" if tau == "raw" else f"tau_v = {tau:g} s"
-        study.filter_study.append(_mean_summary(label, sc, n_seeds, {
-            "tau_v": str(tau), "command": rerun_command(FILTER_STUDY_BASE, over)}))
-        done += 1
+        groups.append((f"filter study at 100 Hz: tau_v = {tau}", sc, _seeds(sc, n_seeds),
+                       ("filter", tau, over)))
+    runs = [(sc, s, isinstance(what, str), isinstance(what, str) and s == seeds[0])
+            for _, sc, seeds, what in groups for s in seeds]
+    # The league (batches of its own) first, so that it runs beside the study's runs.
+    done_runs = fork_map(_run, ([(_LEAGUE, n_seeds)] if league else []) + runs, workers)
     if league:
-        from quadctl.experiments.compare import DEFAULT_CONTROLLERS, plan_compare, run_compare
-
+        study.league = next(done_runs)
+    for done, (text, sc, seeds, what) in enumerate(groups):
         if progress:
-            progress(done, total, "beyond the paper: the league of "
-                     + ", ".join(DEFAULT_CONTROLLERS))
-        study.league = run_compare(plan_compare(DEFAULT_CONTROLLERS, seeds=n_seeds),
-                                   progress=False)
+            progress(done, total, text)
+        rows = [next(done_runs) for _ in seeds]
+        if isinstance(what, str):
+            study.summaries[what] = [summary for summary, _ in rows]
+            study.results[what] = rows[0][1]
+        elif what[0] == "rate":
+            _, hz, over = what
+            study.rate_study.append(_mean_summary(f"{hz:g} Hz", sc, n_seeds, {
+                "rate_hz": hz, "command": rerun_command(RATE_STUDY_BASE, over)},
+                [summary for summary, _ in rows]))
+        else:
+            _, tau, over = what
+            label = "raw difference" if tau == "raw" else f"tau_v = {tau:g} s"
+            study.filter_study.append(_mean_summary(label, sc, n_seeds, {
+                "tau_v": str(tau), "command": rerun_command(FILTER_STUDY_BASE, over)},
+                [summary for summary, _ in rows]))
+    for _ in done_runs:         # none left: this ends the workers
+        pass
+    done = total
+    if league and progress:
+        from quadctl.experiments.compare import DEFAULT_CONTROLLERS
+
+        progress(done, total, "beyond the paper: the league of " + ", ".join(DEFAULT_CONTROLLERS))
     if progress:
         progress(done, total, "done")
     return study
+
+
+_LEAGUE = "league"
+
+
+def _run(item):
+    """One run of the study: its `run_summary` (the claims' runs) or `Result.summary()` (the
+    rate and filter studies), and its Result if it is kept for the figures; or the league
+    (`quadctl compare` of the paper's controllers and the baselines, as many seeds)."""
+    if isinstance(item, tuple) and item[0] == _LEAGUE:
+        from quadctl.experiments.compare import DEFAULT_CONTROLLERS, plan_compare, run_compare
+
+        return run_compare(plan_compare(DEFAULT_CONTROLLERS, seeds=item[1]), progress=False)
+    sc, seed, series, keep = item
+    r = simulate(sc, seed=seed)
+    return (run_summary(r) if series else r.summary()), (r if keep else None)

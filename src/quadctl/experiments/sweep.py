@@ -18,6 +18,14 @@ chunks, and the final table equals that of an uninterrupted sweep. The executor 
 batch kernel on this machine's cores, a few chunks at a time; "dask": chunks sent to a Dask
 cluster) never changes a result.
 
+What a sweep does besides its runs is kept small, so that short missions run at the kernel's
+speed: a scenario is validated once per distinct set of overrides (`cached_scenario`), a chunk's
+table is built column by column from the batch's arrays (`metric_columns`, the values of
+`summary_metrics` run by run), the replay commands from the parts runs share, the chunk files
+joined as Arrow tables. The figures are drawn by a process forked at the start
+(`quadctl.plotting.render.Painter`): it imports matplotlib while the runs start and draws while
+the tables are written.
+
 Output directory::
 
     sweep.json          the plan (checked by --resume)
@@ -29,6 +37,7 @@ Output directory::
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -37,6 +46,7 @@ import shlex
 import sys
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -54,6 +64,7 @@ from quadctl.experiments.loader import (
 from quadctl.experiments.vary import Vary, parse_vary, toml_literal
 
 DEFAULT_CHUNK_SIZE = 100
+SWITCH_INTERVAL = 0.0005        # Python's thread switch interval while chunks run [s]
 MAX_SEED = 2**63 - 1            # seeds go through int64 arrays in a batch
 MANIFEST = "sweep.json"
 PREFIX_COLUMNS = ("run", "seed")
@@ -135,6 +146,16 @@ class SweepPlan:
         for key, value in self.overrides(i).items():
             parts += ["--set", f"{key}={toml_literal(value)}"]
         return " ".join(shlex.quote(p) for p in parts)
+
+    def replays(self, runs) -> list[str]:
+        """`replay(i)` for every i of `runs`, built from the parts runs share."""
+        head = " ".join(shlex.quote(p) for p in ("quadctl", "simulate", self.scenario))
+        fixed = "".join(f" --set {shlex.quote(f'{k}={toml_literal(v)}')}"
+                        for k, v in self.sets if k not in self.draws)
+        drawn = [[f" --set {shlex.quote(f'{k}={toml_literal(vals[i])}')}" for i in runs]
+                 for k, vals in self.draws.items()]
+        return [f"{head} --seed {self.seed_of(i)}{fixed}" + "".join(d[j] for d in drawn)
+                for j, i in enumerate(runs)]
 
     def task(self, c: int) -> dict:
         """The self-contained description of chunk c that a worker runs (plain data only)."""
@@ -244,62 +265,189 @@ def build_scenario(data: dict, overrides: Sequence, origin: str):
     return validate_scenario(d, origin)
 
 
+SCENARIO_CACHE_SIZE = 256
+"""Validated scenarios kept per process, by override set: a sweep validates each distinct set
+once, not once per chunk (a continuous --vary draws a new set for every run)."""
+
+_SCENARIOS: OrderedDict = OrderedDict()
+_SCENARIOS_LOCK = threading.Lock()
+
+
+def cached_scenario(data: dict, overrides: Sequence, origin: str):
+    """`build_scenario`, or its `ScenarioError`, remembered for the last `SCENARIO_CACHE_SIZE`
+    override sets of the same `data` object (the entry holds `data`, so its id stays its own)."""
+    try:
+        tag = (id(data), origin, json.dumps([[k, v] for k, v in overrides]))
+    except TypeError:       # a value JSON cannot write (a TOML date): not cached
+        tag = None
+    if tag is None:
+        return _built(data, overrides, origin)
+    with _SCENARIOS_LOCK:       # chunks run side by side: one of them validates a new set
+        hit = _SCENARIOS.get(tag)
+        if hit is not None:
+            _SCENARIOS.move_to_end(tag)
+            return hit[1]
+        sc = _built(data, overrides, origin)
+        _SCENARIOS[tag] = (data, sc)
+        while len(_SCENARIOS) > SCENARIO_CACHE_SIZE:
+            _SCENARIOS.popitem(last=False)
+    return sc
+
+
+def _built(data, overrides, origin):
+    try:
+        return build_scenario(data, overrides, origin)
+    except ScenarioError as exc:
+        return exc
+
+
 def run_chunk(task: dict, *, parallel: bool = True, threads: int | None = None, stop=None):
     """Run one chunk (a `SweepPlan.task`) and return its rows as a DataFrame.
 
     `parallel`, `threads` and `stop` are passed to `quadctl.sim.batch.run_batch`.
 
     Runs whose drawn values are invalid become rows with status "invalid" and the error message;
-    diverged runs are rows with status "diverged" and the kernel's reason.
+    diverged runs are rows with status "diverged" and the kernel's reason. The rows are built
+    column by column from the batch's arrays (`metric_columns`), not run by run.
     """
     import pandas as pd
 
-    from quadctl.analysis.metrics import summary_metrics
     from quadctl.sim.batch import run_batch
-    from quadctl.sim.kernel import N_METRICS
+    from quadctl.sim.kernel import M_T_END, REASONS
 
     runs, seeds, values = task["runs"], task["seeds"], task["values"]
     keys = list(values)
+    n = len(runs)
     sets = [tuple(kv) for kv in task["sets"]]
-    base = build_scenario(task["data"], sets, task["origin"])
-    empty_metrics = summary_metrics(np.zeros(N_METRICS), base.controller, np.full(12, np.nan),
-                                    np.full(4, np.nan), np.full(len(base.controller.internals),
-                                                                np.nan))
-    cache: dict = {}
-    scen: list = []
-    for j in range(len(runs)):
-        over = sets + [(k, values[k][j]) for k in keys]
-        tag = json.dumps([[k, values[k][j]] for k in keys])
-        if tag not in cache:
-            try:
-                cache[tag] = build_scenario(task["data"], over, task["origin"])
-            except ScenarioError as exc:
-                cache[tag] = exc
-        scen.append(cache[tag])
-    ok = [j for j, s in enumerate(scen) if not isinstance(s, ScenarioError)]
-    batch = run_batch([scen[j] for j in ok], [seeds[j] for j in ok], parallel=parallel,
+    base = cached_scenario(task["data"], sets, task["origin"])
+    if isinstance(base, ScenarioError):
+        raise base
+    if keys:
+        scen = [cached_scenario(task["data"], sets + [(k, values[k][j]) for k in keys],
+                                task["origin"]) for j in range(n)]
+    else:
+        scen = [base] * n
+    ok = np.array([not isinstance(s, ScenarioError) for s in scen], dtype=bool)
+    at = np.flatnonzero(ok)
+    # Runs of one scenario next to each other, so that the batch flies them in lane groups
+    # (a list --vary alternates its values run by run). Row b of the batch is run at[b] of the
+    # chunk; each run has its own seed, so the order changes no bit of any run.
+    at = at[np.argsort([id(scen[j]) for j in at], kind="stable")]
+    batch = run_batch([scen[j] for j in at], [seeds[j] for j in at], parallel=parallel,
                       threads=threads, stop=stop)
-    rows = []
-    for j in range(len(runs)):
-        row = {"run": runs[j], "seed": seeds[j]}
-        for k in keys:
-            row[k] = values[k][j]
-        if isinstance(scen[j], ScenarioError):
-            row.update(status="invalid", reason=str(scen[j]), t_end=math.nan)
-            row.update(empty_metrics)
-        rows.append(row)
-    for b, j in enumerate(ok):
-        rows[j].update(status=batch.status(b), reason=batch.reason(b), t_end=batch.t_end(b))
-        rows[j].update(batch.metrics(b))
-    df = pd.DataFrame(rows)
-    df["run"] = df["run"].astype("int64")
-    df["seed"] = df["seed"].astype("int64")
+    status = np.full(n, "invalid", dtype=object)
+    reason = np.array([str(s) if isinstance(s, ScenarioError) else "" for s in scen],
+                      dtype=object)
+    t_end = np.full(n, math.nan)
+    codes = batch.status_code
+    status[at] = np.where(codes == 0, "completed", "diverged")
+    reason[at] = [REASONS[int(c)] for c in codes]
+    t_end[at] = batch.kernel_metrics[:, M_T_END]
+    cols = {"run": np.asarray(runs, dtype=np.int64), "seed": np.asarray(seeds, dtype=np.int64)}
     for k in keys:
-        df[k] = _column(df[k], task["kinds"][k])
-    metric_cols = [c for c in df.columns if c not in (*PREFIX_COLUMNS, *keys, *STATUS_COLUMNS)]
-    for c in metric_cols + ["t_end"]:
-        df[c] = df[c].astype("float64")
-    return df[[*PREFIX_COLUMNS, *keys, *STATUS_COLUMNS, *metric_cols]]
+        cols[k] = _column(pd.Series(values[k]), task["kinds"][k])
+    cols.update(status=pd.Series(status.tolist()), reason=pd.Series(reason.tolist()),
+                t_end=t_end)
+    # Metric columns as the run-by-run rows had them: every key some row has (an invalid row
+    # has those of the sweep's own controller), NaN where a row has none.
+    measured = metric_columns(batch)
+    keys_of_invalid = ()
+    if not ok.all():
+        from quadctl.analysis.metrics import METRIC_KEYS, SMC_METRIC_KEYS
+
+        keys_of_invalid = METRIC_KEYS + (SMC_METRIC_KEYS if base.controller.gr_hat_index >= 0
+                                         else ())
+    for key in dict.fromkeys([*keys_of_invalid, *measured]):
+        col = np.full(n, math.nan)
+        if key in measured:
+            col[at] = measured[key]
+        cols[key] = col
+    return pd.DataFrame(cols)
+
+
+def metric_columns(batch) -> dict:
+    """`BatchResult.metrics(i)` of every run i of `batch` as columns, computed on its arrays
+    at once: the same keys, in the same order, and the same values bit for bit as the run-by-run
+    `quadctl.analysis.metrics.summary_metrics` (the sliding-mode keys only if a run has them,
+    NaN for the other runs). Checked against it on the first run of every batch: should the two
+    ever differ (a metric added to one and not the other), the run-by-run values are used."""
+    from quadctl.analysis.metrics import METRIC_KEYS, SMC_METRIC_KEYS, slack_values
+    from quadctl.sim import kernel as K
+
+    n = len(batch)
+    if n == 0:
+        return {}
+    km = batch.kernel_metrics
+    fx, fu, fi = batch.final_x, batch.final_u, batch.final_int
+    rows = km[:, K.M_ROWS]
+    nan = math.nan
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tilt = km[:, K.M_MAX_TILT_5]
+        enter = km[:, K.M_T_ENTER]
+        out = {
+            "final_position_error_m": km[:, K.M_FINAL_ERR].copy(),
+            "final_x_m": fx[:, 0].copy(),
+            "final_y_m": fx[:, 1].copy(),
+            "final_z_m": km[:, K.M_FINAL_Z].copy(),
+            "min_z_m": km[:, K.M_MIN_Z].copy(),
+            "rms_error_x_m": np.sqrt(km[:, K.M_SSE_X] / rows),
+            "rms_error_y_m": np.sqrt(km[:, K.M_SSE_Y] / rows),
+            "rms_error_z_m": np.sqrt(km[:, K.M_SSE_Z] / rows),
+            "max_position_error_m": km[:, K.M_MAX_ERR].copy(),
+            "max_tilt_deg_after_5s": np.where(tilt >= 0.0, np.degrees(tilt), nan),
+            "u1_rms_minus_g": np.sqrt(km[:, K.M_SS_U1G] / rows),
+            "tv_u2": km[:, K.M_TV_U2].copy(),
+            "tv_u3": km[:, K.M_TV_U3].copy(),
+            "t_below_z0_s": np.where(enter >= 0, enter, nan),
+            "max_rotor_force_N": km[:, K.M_MAX_F].copy(),
+            "saturated_fraction": km[:, K.M_SAT] / rows,
+        }
+        empty = rows == 0
+        for v in out.values():
+            v[empty] = nan
+        # Sliding-mode metrics, per controller layout (the internals' order).
+        groups: dict = {}
+        for i, sc in enumerate(batch.scenarios):
+            ctrl = sc.controller
+            if ctrl.gr_hat_index >= 0:
+                groups.setdefault(tuple(ctrl.internals), []).append(i)
+        if groups:
+            for k in SMC_METRIC_KEYS:
+                out[k] = np.full(n, nan)
+        for names, idx in groups.items():
+            g = np.asarray(idx)
+            u5, u6 = slack_values(fx[g], fu[g, 0], fi[g, names.index("r1")],
+                                  fi[g, names.index("r2")])
+            m = km[g]
+            cols = {
+                "u5_est_error_final": np.abs(u5 - fi[g, names.index("u5_hat")]),
+                "u6_est_error_final": np.abs(u6 - fi[g, names.index("u6_hat")]),
+                "g_r_est_error_last5s": np.where(m[:, K.M_GR_N] > 0,
+                                                 m[:, K.M_GR_ERR] / m[:, K.M_GR_N], nan),
+                "g_r_est_error_first5s_below_z0": np.where(
+                    m[:, K.M_GR_N_EARLY] > 0, m[:, K.M_GR_ERR_EARLY] / m[:, K.M_GR_N_EARLY],
+                    nan),
+            }
+            for k, v in cols.items():
+                v[rows[g] == 0] = nan
+                out[k][g] = v
+    if list(out)[:len(METRIC_KEYS)] != list(METRIC_KEYS) or not _same(out, batch.metrics(0)):
+        # The run-by-run metrics and these disagree: trust the run-by-run ones.
+        per_run = [batch.metrics(i) for i in range(n)]
+        keys = list(dict.fromkeys(k for m in per_run for k in m))
+        return {k: np.array([m.get(k, nan) for m in per_run], dtype=float) for k in keys}
+    return out
+
+
+def _same(columns: dict, first: dict) -> bool:
+    """Row 0 of `columns` is the metrics dict `first` (a column `first` lacks is NaN there)."""
+    if not set(first) <= set(columns):
+        return False
+    for k, col in columns.items():
+        a, b = float(col[0]), first.get(k, math.nan)
+        if not (a == b or (math.isnan(a) and math.isnan(b))):
+            return False
+    return True
 
 
 def _column(series, kind: str):
@@ -316,8 +464,9 @@ def _column(series, kind: str):
 
 def _dask_chunk(task: dict):
     """What a Dask worker runs: one chunk with the single-threaded, GIL-free kernel (the
-    worker's threads and processes provide the parallelism)."""
-    return run_chunk(task, parallel=False)
+    worker's threads and processes provide the parallelism), OpenBLAS on one thread."""
+    with single_threaded_blas():
+        return run_chunk(task, parallel=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -479,38 +628,103 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
         stale.unlink()
     todo = [c for c in range(plan.n_chunks) if not chunk_path(d, c).is_file()]
     done_runs = plan.runs - sum(len(plan.chunk_runs(c)) for c in todo)
-    bar = _progress(plan.runs, done_runs, progress, plan.name)
-    t0 = time.perf_counter()
+    # The figures' process, forked now: it imports matplotlib while the runs start.
+    painter = _painter() if figures else None
+    try:
+        bar = _progress(plan.runs, done_runs, progress, plan.name)
+        t0 = time.perf_counter()
 
-    def finish(c, df):
-        df["replay"] = [plan.replay(i) for i in df["run"]]
-        _write_chunk(df, chunk_path(d, c))
-        bar.update(len(df))
-        if on_chunk is not None:
-            on_chunk(c)
+        def finish(c, df):
+            df["replay"] = plan.replays(df["run"].tolist())
+            _write_chunk(df, chunk_path(d, c))
+            bar.update(len(df))
+            if on_chunk is not None:
+                on_chunk(c)
+
+        try:
+            if executor == "local":
+                _run_local(plan, todo, finish)
+            elif todo:
+                _run_dask(plan, todo, scheduler, n_workers, finish)
+        except SweepError:
+            # Nothing ran (e.g. no scheduler at that address): leave no half-started sweep behind.
+            if not resume and not any((d / "chunks").iterdir()):
+                manifest.unlink(missing_ok=True)
+                (d / "chunks").rmdir()
+                if new_dir and not any(d.iterdir()):
+                    d.rmdir()
+            raise
+        finally:
+            bar.close()
+        seconds = time.perf_counter() - t0
+        table = collect(d, plan)
+        summary = summarize(table, plan)
+        summary["wall_seconds_this_invocation"] = seconds
+        _write_outputs(d, table, summary, plan, figures, painter)
+        return SweepOutcome(directory=d, table=table, summary=summary, chunks_run=len(todo),
+                            seconds=seconds)
+    finally:
+        if painter is not None:
+            painter.close()
+
+
+def _painter():
+    from quadctl.plotting.render import Painter
+
+    return Painter.start(("pandas", "quadctl.plotting.sweep_figures"))
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """OpenBLAS (numpy's and scipy's) limited to one thread inside the block, as it was after.
+
+    Every batch computes its controllers' parameters (the sliding-mode command filter is a
+    matrix exponential, `scipy.linalg.expm`); OpenBLAS then keeps its worker threads spinning
+    for a while in case more work comes. Once per chunk, on two cores, those threads took the
+    cores from the compiled runs: 5 s missions ran 40-50 % slower chunk by chunk than in one
+    batch (0.45-0.57 ms per run), 8 % slower with one BLAS thread. Only OpenBLAS libraries
+    found loaded (Linux, /proc/self/maps) are set; another BLAS is left as it is.
+    """
+    libs = _openblas_thread_controls()
+    saved = [(set_n, get_n()) for get_n, set_n in libs]
+    for set_n, _ in saved:
+        set_n(1)
+    try:
+        yield
+    finally:
+        for set_n, n in saved:
+            set_n(n)
+
+
+def _openblas_thread_controls() -> list:
+    """(get, set) of the thread count of every OpenBLAS loaded in this process."""
+    import ctypes
 
     try:
-        if executor == "local":
-            _run_local(plan, todo, finish)
-        elif todo:
-            _run_dask(plan, todo, scheduler, n_workers, finish)
-    except SweepError:
-        # Nothing ran (e.g. no scheduler at that address): leave no half-started sweep behind.
-        if not resume and not any((d / "chunks").iterdir()):
-            manifest.unlink(missing_ok=True)
-            (d / "chunks").rmdir()
-            if new_dir and not any(d.iterdir()):
-                d.rmdir()
-        raise
-    finally:
-        bar.close()
-    seconds = time.perf_counter() - t0
-    table = collect(d, plan)
-    summary = summarize(table, plan)
-    summary["wall_seconds_this_invocation"] = seconds
-    _write_outputs(d, table, summary, plan, figures)
-    return SweepOutcome(directory=d, table=table, summary=summary, chunks_run=len(todo),
-                        seconds=seconds)
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return []
+    paths = sorted({line.split()[-1] for line in maps.splitlines()
+                    if line.split()[-1].startswith("/")
+                    and "openblas" in line.split()[-1].rsplit("/", 1)[-1].lower()})
+    out = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("openblas", "scipy_openblas"):
+            for suffix in ("", "64_"):
+                get_n = getattr(lib, f"{name}_get_num_threads{suffix}", None)
+                set_n = getattr(lib, f"{name}_set_num_threads{suffix}", None)
+                if get_n is not None and set_n is not None:
+                    set_n.argtypes, get_n.restype = [ctypes.c_int], ctypes.c_int
+                    out.append((get_n, set_n))
+                    break
+            else:
+                continue
+            break
+    return out
 
 
 def _run_local(plan, todo, finish):
@@ -522,10 +736,26 @@ def _run_local(plan, todo, finish):
     then overlap other chunks' compiled runs, and the cores do not idle between chunks. On 2
     cores, 1000 runs of 45 s went from 7.5 M vehicle-steps/s one chunk at a time to ~10.
 
+    While the chunks run, OpenBLAS has one thread (`single_threaded_blas`) and Python's thread
+    switch interval is `SWITCH_INTERVAL` (0.5 ms, not the default 5 ms): a run that ends needs
+    the GIL back to start the next one, and with short missions (5 s, ~1 ms of compiled work) a
+    thread holding the GIL for a few milliseconds of table building would otherwise idle a core
+    each time.
+
     On an interrupt or an error, the chunks in flight stop after their current run; those that
     had completed are still written (no finished work is lost); then the first exception is
     raised.
     """
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, SWITCH_INTERVAL))
+    try:
+        with single_threaded_blas():
+            _run_chunks(plan, todo, finish)
+    finally:
+        sys.setswitchinterval(switch)
+
+
+def _run_chunks(plan, todo, finish):
     from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
     from quadctl.sim.batch import BatchCancelled, default_threads
@@ -591,12 +821,14 @@ def _run_dask(plan, todo, scheduler, n_workers, finish):
 
 
 def collect(directory, plan: SweepPlan):
-    """The table of all chunks of a finished sweep, sorted by run index."""
-    import pandas as pd
+    """The table of all chunks of a finished sweep, sorted by run index (read and joined as
+    Arrow tables, converted to pandas once, as `pandas.read_parquet` converts each file)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
 
-    parts = [pd.read_parquet(chunk_path(directory, c)) for c in range(plan.n_chunks)]
-    table = pd.concat(parts, ignore_index=True).sort_values("run", kind="stable")
-    table = table.reset_index(drop=True)
+    parts = [pq.read_table(chunk_path(directory, c)) for c in range(plan.n_chunks)]
+    table = pa.concat_tables(parts, promote_options="default").to_pandas()
+    table = table.sort_values("run", kind="stable").reset_index(drop=True)
     first = [*PREFIX_COLUMNS, *plan.keys, *STATUS_COLUMNS]
     rest = [c for c in table.columns if c not in first and c != "replay"]
     return table[first + rest + ["replay"]]
@@ -638,11 +870,19 @@ def summarize(table, plan: SweepPlan) -> dict:
     }
 
 
-def _write_outputs(d: Path, table, summary: dict, plan: SweepPlan, figures: bool) -> None:
+def _write_outputs(d: Path, table, summary: dict, plan: SweepPlan, figures: bool,
+                   painter=None) -> None:
+    """The tables, the summary and the figures (drawn by `painter`, if given, while the tables
+    are written)."""
+    if figures and painter is not None:
+        painter.send("quadctl.plotting.sweep_figures:sweep_figures", table, plan.keys,
+                     d / "figures")
     _atomic(d / "runs.parquet", lambda p: table.to_parquet(p, index=False))
     _atomic(d / "runs.csv", lambda p: table.to_csv(p, index=False))
     _atomic_text(d / "summary.json", json.dumps(_jsonable(summary), indent=2))
-    if figures:
+    if figures and painter is not None:
+        painter.result()
+    elif figures:
         from quadctl.plotting.sweep_figures import sweep_figures
 
         sweep_figures(table, plan.keys, d / "figures")

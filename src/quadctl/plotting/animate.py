@@ -21,11 +21,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.animation import PillowWriter
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
-from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
 from quadctl.plotting import style
 
@@ -207,6 +202,13 @@ def animate(run, out="flight.gif", *, fps: int = 16, stride: int | None = None,
     fine = frame_indices(len(data.t), frames=5 * max(len(idx), 1))
 
     with style.context():
+        # matplotlib is imported when a figure is made, not with the package.
+        from matplotlib.animation import PillowWriter
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        from matplotlib.ticker import MaxNLocator
+        from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
+
         fig = Figure(figsize=(6.4, 5.6))
         FigureCanvasAgg(fig)
         ax = fig.add_subplot(projection="3d")

@@ -31,7 +31,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
-from quadctl.plotting import style
+from quadctl.plotting import render, style
 
 _SAVE_FORMATS = ("png", "svg", "pdf", "jpg", "jpeg", "eps", "ps", "tif", "tiff", "webp")
 _POSITION_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -146,10 +146,13 @@ def paper_figure(number: int, result, path, *, second=None, formats=None) -> lis
     Returns
     -------
     list of Path
-        The files written, the first being the first format.
+        The files written, the first being the first format. Inside a
+        `quadctl.plotting.render.batch` the files it will write when the batch ends (and,
+        with the batch's `reuse` directory, copies from there if nothing it shows changed).
     """
     spec = _paper(number)
-    fig = paper_figure_build(number, result, second=second)
+    if second is not None and spec.kind != "ground_effect":
+        raise ValueError(f"Fig. {number}: only Fig. 13 takes a second result")
     path = Path(path)
     if path.suffix.lower().lstrip(".") in _SAVE_FORMATS:
         target = path
@@ -157,7 +160,19 @@ def paper_figure(number: int, result, path, *, second=None, formats=None) -> lis
     else:
         target = path / spec.name
         formats = formats or ("png",)
-    return save_figure(fig, target, formats=formats)
+    stem, formats = _stem_and_formats(target, formats)
+    b = render.current()
+    if b is None:
+        return render.write_figure(paper_figure_build(number, result, second=second), stem,
+                                   formats)
+
+    def job():
+        key = b.key("paper_figure", number, result, second, formats)
+        return (b.copy_if_unchanged(key, stem, formats)
+                or render.write_figure(paper_figure_build(number, result, second=second),
+                                       stem, formats, key=key))
+
+    return b.add(job, _targets(stem, formats))
 
 
 def paper_figure_build(number: int, result, *, second=None) -> Figure:
@@ -427,8 +442,9 @@ def run_figures(result, directory) -> list[Path]:
     if _is_sliding_mode(result) and want != "fl":
         builders += [("slack", slack), ("ground_effect", ground_effect)]
     out = []
-    for name, build in builders:
-        out += save_figure(build(result), d / name, formats=("png",))
+    with render.batch():        # the figures drawn side by side, one process per core
+        for name, build in builders:
+            out += _queue(lambda build=build: build(result), d / name, ("png",))
     return out
 
 
@@ -514,7 +530,9 @@ def compare_runs(results: dict, signals=("z",), *, path=None, title=None, desire
 
     Returns
     -------
-    Figure
+    Figure or None
+        The figure; None inside a `quadctl.plotting.render.batch` when `path` is given (the
+        figure is then built and written when the batch ends).
 
     Notes
     -----
@@ -526,6 +544,21 @@ def compare_runs(results: dict, signals=("z",), *, path=None, title=None, desire
     if not results:
         raise ValueError("compare_runs needs at least one result")
     signals = (signals,) if isinstance(signals, str) else tuple(signals)
+    b = render.current()
+    if path is not None and b is not None:
+        # In a batch: built and written when the batch ends (nothing is returned).
+        stem, fmts = _stem_and_formats(path, formats)
+        kw = {"title": title, "desired": desired, "t_range": t_range, "ylim": ylim,
+              "logy": tuple(logy), "mean_window": mean_window}
+
+        def job():
+            key = b.key("compare_runs", results, signals, fmts, kw)
+            return (b.copy_if_unchanged(key, stem, fmts)
+                    or render.write_figure(compare_runs(results, signals, **kw), stem, fmts,
+                                           key=key))
+
+        b.add(job, _targets(stem, fmts))
+        return None
     items = list(results.items())
     for name in signals:
         if not any(_has_signal(r, name) for _, r in items):
@@ -615,28 +648,36 @@ def save_figure(fig: Figure, path, formats=("png", "svg")) -> list[Path]:
 
     A suffix of `path` naming an image format is replaced by each format's. Each file is written
     to a temporary name in the same directory and renamed, so no half-written figure is left.
-    PNGs are written at `style.DPI`.
+    PNGs are written at `style.DPI`. The figure is laid out once for all formats
+    (`quadctl.plotting.render.write_figure`: the same pixels, fewer drawings). Inside a
+    `quadctl.plotting.render.batch` the figure is only queued, and written when the batch ends.
     """
+    stem, formats = _stem_and_formats(path, formats)
+    b = render.current()
+    if b is not None:
+        return b.add(lambda: render.write_figure(fig, stem, formats), _targets(stem, formats))
+    return render.write_figure(fig, stem, formats)
+
+
+def _queue(build, stem: Path, formats) -> list[Path]:
+    """Write the figure `build()` returns as `stem` in `formats`: now, or built and written
+    when the current batch ends."""
+    b = render.current()
+    if b is None:
+        return render.write_figure(build(), stem, formats)
+    return b.add(lambda: render.write_figure(build(), stem, formats), _targets(stem, formats))
+
+
+def _stem_and_formats(path, formats) -> tuple[Path, tuple]:
     path = Path(path)
     stem = path.with_suffix("") if path.suffix.lower().lstrip(".") in _SAVE_FORMATS else path
-    stem.parent.mkdir(parents=True, exist_ok=True)
     if isinstance(formats, str):
         formats = (formats,)
-    out = []
-    with style.context():
-        if not isinstance(fig.canvas, FigureCanvasAgg):
-            FigureCanvasAgg(fig)
-        for fmt in formats:
-            fmt = fmt.lower().lstrip(".")
-            target = stem.with_name(stem.name + "." + fmt)
-            tmp = target.with_name("." + target.name + ".part")
-            try:
-                fig.savefig(tmp, format=fmt, dpi=style.DPI)
-                tmp.replace(target)
-            finally:
-                tmp.unlink(missing_ok=True)
-            out.append(target)
-    return out
+    return stem, tuple(f.lower().lstrip(".") for f in formats)
+
+
+def _targets(stem: Path, formats) -> list[Path]:
+    return [stem.with_name(stem.name + "." + fmt) for fmt in formats]
 
 
 # --------------------------------------------------------------------------------------------

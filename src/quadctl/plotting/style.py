@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import contextlib
 
-import matplotlib
-
 DPI = 120
 """Resolution of PNG output [dots per inch]."""
 
@@ -86,5 +84,7 @@ def label(name: str) -> str:
 @contextlib.contextmanager
 def context():
     """Apply the quadctl style for the duration of a `with` block (Agg-safe, no global change)."""
+    import matplotlib
+
     with matplotlib.rc_context(RC):
         yield

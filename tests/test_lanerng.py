@@ -1,0 +1,343 @@
+"""The lane generator (`quadctl.sensors.lanerng`) against numpy: the same PCG64 words, the same
+ziggurat tables, the same standard normals bit for bit on each lane's own stream (rejection
+paths included, counted), the same Generator states afterwards, and N(0, 1) statistics."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import llvmlite.binding as llvm
+import numba
+import numpy as np
+import pytest
+from numba import njit
+from scipy import stats
+
+from quadctl._jit import ERROR_MODEL, LANES, borrow
+from quadctl.sensors.lanerng import (
+    FI, KI, WI, ZIGGURAT_NOR_INV_R, ZIGGURAT_NOR_R, normal_scalar, normals_block, normals_lanes,
+    pcg_lanes, pcg_next64, pcg_next_double, pcg_restore,
+)
+
+SEEDS = [20260 + 7919 * lane for lane in range(LANES)]
+STEPS = 2000            # 2000 x 6 x 32 = 384k normals: ~100 tail draws, ~5000 wedge tests
+SENTINEL = -7.25
+
+
+@njit(error_model=ERROR_MODEL)
+def _run(P, masks, rows, n, block):
+    """Draw `rows` normals per step for the lanes masks[s] (< n), by `normals_block` or row by
+    row by `normals_lanes`; E starts every step at SENTINEL. Returns E of every step."""
+    E = np.empty((rows, LANES))
+    out = np.empty((masks.shape[0], rows, LANES))
+    for s in range(masks.shape[0]):
+        E[:, :] = SENTINEL
+        if block:
+            normals_block(P, masks[s], E, rows, n)
+        else:
+            for i in range(rows):
+                normals_lanes(P, masks[s], E[i], n)
+        out[s] = E
+    return out
+
+
+@njit(error_model=ERROR_MODEL)
+def _scalar(P, lane, k):
+    """k words, k doubles and k normals of one lane, in that order."""
+    words = np.empty(k, dtype=np.uint64)
+    doubles = np.empty(k)
+    normals = np.empty(k)
+    for i in range(k):
+        words[i] = pcg_next64(P, lane)
+    for i in range(k):
+        doubles[i] = pcg_next_double(P, lane)
+    for i in range(k):
+        normals[i] = normal_scalar(P, lane)
+    return words, doubles, normals
+
+
+@njit(error_model=ERROR_MODEL)
+def _next_to_an_overload(P, active, E, out):
+    """Every kernel once, inlined into a function that also inlines an overload (`borrow`):
+    numba then runs a dead-code pass over the whole function, which must keep the stores."""
+    out = borrow(out)
+    out[0] = np.float64(pcg_next64(P, 0) >> np.uint64(11))
+    out[1] = pcg_next_double(P, 1)
+    out[2] = normal_scalar(P, 2)
+    normals_lanes(P, active, E[0], LANES)
+    normals_block(P, active, E, 6, LANES)
+
+
+def _walk(words, n):
+    """numpy's random_standard_normal replayed in plain Python on a stream of raw PCG64 words:
+    the first n normals and how often each path of the ziggurat was taken."""
+    w = np.asarray(words, dtype=np.uint64)
+    idx = (w & np.uint64(0xFF)).astype(np.int64)
+    rabs = (w >> np.uint64(9)) & np.uint64(0x000FFFFFFFFFFFFF)
+    x = rabs * WI[idx]
+    x = np.where((w >> np.uint64(8)) & np.uint64(1) == 1, -x, x)
+    accepted = (rabs < KI[idx]).tolist()
+    u = ((w >> np.uint64(11)) * 2.0 ** -53).tolist()
+    idx, rabs, x = idx.tolist(), rabs.tolist(), x.tolist()
+    counts = dict(tail=0, tail_retry=0, wedge_accept=0, wedge_reject=0)
+    out = []
+    pos = 0
+    while len(out) < n:
+        j = pos
+        pos += 1
+        if accepted[j]:
+            out.append(x[j])
+            continue
+        if idx[j] == 0:
+            counts["tail"] += 1
+            while True:
+                xx = -ZIGGURAT_NOR_INV_R * math.log1p(-u[pos])
+                yy = -math.log1p(-u[pos + 1])
+                pos += 2
+                if yy + yy > xx * xx:
+                    break
+                counts["tail_retry"] += 1
+            out.append(-(ZIGGURAT_NOR_R + xx) if (rabs[j] >> 8) & 1 else ZIGGURAT_NOR_R + xx)
+            continue
+        f0, f1 = FI[idx[j] - 1], FI[idx[j]]
+        pos += 1
+        if (f0 - f1) * u[pos - 1] + f1 < math.exp(-0.5 * x[j] * x[j]):
+            counts["wedge_accept"] += 1
+            out.append(x[j])
+        else:
+            counts["wedge_reject"] += 1
+    return np.array(out), counts
+
+
+@pytest.fixture(scope="module")
+def block_run():
+    """STEPS blocks of 6 normals in all 32 lanes, and each lane's numpy stream."""
+    P = pcg_lanes([np.random.default_rng(s) for s in SEEDS])
+    out = _run(P, np.ones((STEPS, LANES), dtype=np.bool_), 6, LANES, True)
+    ref = np.stack([np.random.default_rng(s).standard_normal(STEPS * 6) for s in SEEDS], axis=1)
+    return P, out, ref
+
+
+def test_pcg_words_and_doubles_are_numpys():
+    g = np.random.default_rng(11)
+    ref = np.random.default_rng(11)
+    words, doubles, normals = _scalar(pcg_lanes([g]), 0, 5000)
+    np.testing.assert_array_equal(words, ref.bit_generator.random_raw(5000))
+    np.testing.assert_array_equal(doubles, ref.random(5000))
+    np.testing.assert_array_equal(normals, ref.standard_normal(5000))
+
+
+def test_ziggurat_tables_are_their_construction_from_r():
+    """Marsaglia & Tsang's (2000) construction with 256 strips of equal area v from the tail's
+    start r alone (v = r f(r) + the tail's area, f(x) = exp(-x^2/2)), against the tables."""
+    r, n, m = ZIGGURAT_NOR_R, 256, 2.0 ** 52
+    v = r * math.exp(-0.5 * r * r) + math.sqrt(math.pi / 2) * math.erfc(r / math.sqrt(2))
+    q = v / math.exp(-0.5 * r * r)
+    k, w, f = np.zeros(n), np.zeros(n), np.zeros(n)
+    k[0], w[0], w[n - 1], f[0], f[n - 1] = r / q * m, q / m, r / m, 1.0, math.exp(-0.5 * r * r)
+    x_next, x_i = r, r
+    for i in range(n - 2, 0, -1):
+        x_i = math.sqrt(-2.0 * math.log(v / x_next + math.exp(-0.5 * x_next * x_next)))
+        k[i + 1] = x_i / x_next * m
+        f[i] = math.exp(-0.5 * x_i * x_i)
+        w[i] = x_i / m
+        x_next = x_i
+    assert KI[1] == 0 and KI.dtype == np.uint64 and len(WI) == len(FI) == n
+    assert np.max(np.abs(k - KI.astype(float))) / m < 1e-12
+    np.testing.assert_allclose(w, WI, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(f, FI, rtol=1e-12, atol=0)
+    assert abs(ZIGGURAT_NOR_INV_R * r - 1.0) < 4e-16
+
+
+def test_blocks_are_each_lanes_numpy_stream_with_every_rejection_path(block_run):
+    P, out, ref = block_run
+    got = out.reshape(STEPS * 6, LANES)        # step-major, then row: each lane's draw order
+    bad = np.argwhere(got != ref)
+    assert bad.size == 0, f"first mismatches (draw, lane): {bad[:5].tolist()}"
+    totals = dict(tail=0, tail_retry=0, wedge_accept=0, wedge_reject=0)
+    for lane, seed in enumerate(SEEDS):
+        words = np.random.default_rng(seed).bit_generator.random_raw(int(STEPS * 6 * 1.05))
+        walked, counts = _walk(words, STEPS * 6)
+        np.testing.assert_array_equal(walked, ref[:, lane])
+        for key in totals:
+            totals[key] += counts[key]
+    # In the 384k draws (these seeds): 91 tails (6 of them drawing a second pair), 3016 passed
+    # and 2554 failed wedge tests.
+    assert totals["tail"] >= 50 and totals["tail_retry"] >= 1, totals
+    assert totals["wedge_accept"] >= 2000 and totals["wedge_reject"] >= 1500, totals
+
+
+def test_some_lanes_active_each_step_still_draw_their_own_streams():
+    rng = np.random.default_rng(5)
+    steps, n = 400, 29                          # lanes 29..31 never draw
+    masks = rng.random((steps, LANES)) < 0.6
+    for block in (True, False):
+        gens = [np.random.default_rng(s) for s in SEEDS]
+        P = pcg_lanes(gens)
+        P0 = P.copy()
+        out = _run(P, masks, 6, n, block)
+        for lane in range(LANES):
+            on = masks[:, lane] & (lane < n)
+            k = int(on.sum()) * 6
+            ref = np.random.default_rng(SEEDS[lane]).standard_normal(k)
+            np.testing.assert_array_equal(out[on, :, lane].reshape(-1), ref)
+            assert np.all(out[~on, :, lane] == SENTINEL)      # not drawn: E untouched
+        np.testing.assert_array_equal(P[:, n:], P0[:, n:])    # lanes >= n: state untouched
+        np.testing.assert_array_equal(P[2:], P0[2:])          # increments never change
+
+
+def test_restore_leaves_each_generator_where_numpy_would():
+    gens = [np.random.default_rng(s) for s in SEEDS[:20]]
+    refs = [np.random.default_rng(s) for s in SEEDS[:20]]
+    for g, ref in zip(gens[:3], refs[:3]):       # a buffered 32-bit half word, to be kept
+        g.integers(0, 2 ** 32, dtype=np.uint32)
+        ref.integers(0, 2 ** 32, dtype=np.uint32)
+    masks = np.random.default_rng(9).random((300, LANES)) < 0.5
+    P = pcg_lanes(gens)
+    _run(P, masks, 6, len(gens), True)
+    pcg_restore(gens, P)
+    for lane, (g, ref) in enumerate(zip(gens, refs)):
+        ref.standard_normal(int(masks[:, lane].sum()) * 6)
+        assert g.bit_generator.state == ref.bit_generator.state, lane
+        assert g.integers(0, 2 ** 32, dtype=np.uint32) == ref.integers(0, 2 ** 32,
+                                                                        dtype=np.uint32)
+        np.testing.assert_array_equal(g.standard_normal(50), ref.standard_normal(50))
+    assert refs[0].bit_generator.state["has_uint32"] == 0    # the half word was used above
+
+
+def test_state_updates_survive_inlining_next_to_an_overload():
+    gens = [np.random.default_rng(s) for s in SEEDS]
+    P = pcg_lanes(gens)
+    E, out = np.zeros((6, LANES)), np.zeros(3)
+    for _ in range(30):                          # 30 x 7 normals a lane: rejections included
+        _next_to_an_overload(P, np.ones(LANES, dtype=np.bool_), E, out)
+    pcg_restore(gens, P)
+    for lane, (g, seed) in enumerate(zip(gens, SEEDS)):
+        ref = np.random.default_rng(seed)
+        for _ in range(30):                      # lanes 0 and 1 take a word, lane 2 a normal
+            if lane < 2:
+                ref.bit_generator.random_raw(1)
+            ref.standard_normal(8 if lane == 2 else 7)
+        assert g.bit_generator.state == ref.bit_generator.state, lane
+
+
+def test_lane_state_array_layout_and_padding():
+    gens = [np.random.default_rng(s) for s in SEEDS[:3]]
+    P = pcg_lanes(gens)
+    assert P.shape == (4, LANES) and P.dtype == np.uint64 and P.flags.c_contiguous
+    assert not P[:, 3:].any()
+    st = gens[1].bit_generator.state["state"]
+    assert (int(P[0, 1]) << 64) | int(P[1, 1]) == st["state"]
+    assert (int(P[2, 1]) << 64) | int(P[3, 1]) == st["inc"]
+
+
+@pytest.mark.parametrize("bit_generator", [np.random.MT19937, np.random.PCG64DXSM,
+                                           np.random.Philox, np.random.SFC64])
+def test_other_bit_generators_are_refused(bit_generator):
+    gens = [np.random.default_rng(1), np.random.Generator(bit_generator(2))]
+    with pytest.raises(ValueError, match=r"lane 1: .*PCG64 only, not " + bit_generator.__name__):
+        pcg_lanes(gens)
+    P = pcg_lanes(gens[:1])
+    with pytest.raises(ValueError, match="PCG64 only"):
+        pcg_restore(gens, P)
+
+
+def test_wrong_inputs_are_refused():
+    with pytest.raises(ValueError, match="lanes"):
+        pcg_lanes([np.random.default_rng(i) for i in range(LANES + 1)])
+    with pytest.raises(ValueError, match="lane 0"):
+        pcg_lanes([np.random.RandomState(0)])
+    gens = [np.random.default_rng(1), np.random.default_rng(2)]
+    P = pcg_lanes(gens)
+    with pytest.raises(ValueError, match="increment"):
+        pcg_restore(gens[::-1], P)
+    with pytest.raises(ValueError, match="uint64"):
+        pcg_restore(gens, P.astype(np.int64))
+
+
+def test_normals_are_standard_normal(block_run):
+    _, out, _ = block_run
+    x = out.reshape(-1)
+    n = x.size
+    assert abs(x.mean()) < 5 / math.sqrt(n)
+    assert abs(x.var() - 1.0) < 5 * math.sqrt(2 / n)
+    assert abs(stats.skew(x)) < 5 * math.sqrt(6 / n)
+    assert abs(stats.kurtosis(x)) < 5 * math.sqrt(24 / n)
+    assert stats.kstest(x, "norm").pvalue > 1e-3
+    # The tail beyond r comes from the idx = 0 path: its share is 2 Phi(-r) ~ 2.6e-4.
+    p_tail = math.erfc(ZIGGURAT_NOR_R / math.sqrt(2))
+    assert abs(np.mean(np.abs(x) > ZIGGURAT_NOR_R) - p_tail) < 5 * math.sqrt(p_tail / n)
+
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="pure Python: nothing is compiled")
+def test_compiled_equals_the_same_code_uncompiled():
+    """The compiled kernels against their own source run as plain Python (NUMBA_DISABLE_JIT=1):
+    a short masked run whose draws take the wedge and the tail paths."""
+    steps = 40
+    code = textwrap.dedent(f"""
+        import sys
+        import numpy as np
+        from quadctl.sensors.lanerng import normals_block, normal_scalar, pcg_lanes
+        seeds = {SEEDS!r}
+        masks = np.random.default_rng(3).random(({steps}, 32)) < 0.9
+        P = pcg_lanes([np.random.default_rng(s) for s in seeds])
+        E = np.zeros((6, 32))
+        vals = []
+        with np.errstate(over="ignore"):
+            for s in range({steps}):
+                normals_block(P, masks[s], E, 6, 32)
+                vals.extend(E.reshape(-1).tolist())
+            vals.extend(normal_scalar(P, 5) for _ in range(200))
+        sys.stdout.write(" ".join(float(v).hex() for v in vals) + " ")
+        sys.stdout.write(" ".join(str(int(v)) for v in P.reshape(-1)))
+    """)
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    fields = res.stdout.split()
+    nvals = steps * 6 * LANES + 200
+    py_vals = np.array([float.fromhex(v) for v in fields[:nvals]])
+    py_P = np.array([int(v) for v in fields[nvals:]], dtype=np.uint64).reshape(4, LANES)
+
+    masks = np.random.default_rng(3).random((steps, LANES)) < 0.9
+    P = pcg_lanes([np.random.default_rng(s) for s in SEEDS])
+    E = np.zeros((6, LANES))
+    vals = []
+    for s in range(steps):
+        normals_block(P, masks[s], E, 6, LANES)
+        vals.extend(E.reshape(-1).tolist())
+    vals.extend(normal_scalar(P, 5) for _ in range(200))
+    np.testing.assert_array_equal(np.array(vals), py_vals)
+    np.testing.assert_array_equal(P, py_P)
+    # The run took both rejection paths in some lane.
+    tails = wedges = 0
+    for lane, seed in enumerate(SEEDS):
+        k = int(masks[:, lane].sum()) * 6
+        _, counts = _walk(np.random.default_rng(seed).bit_generator.random_raw(2 * k + 50), k)
+        tails += counts["tail"]
+        wedges += counts["wedge_accept"] + counts["wedge_reject"]
+    assert tails >= 1 and wedges >= 50, (tails, wedges)
+
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="pure Python: nothing is compiled")
+@pytest.mark.skipif("+avx2" not in llvm.get_host_cpu_features().flatten().split(","),
+                    reason="SIMD gathers need AVX2")
+def test_the_lane_loop_is_vectorised():
+    """The common case compiles to SIMD code: packed 32 x 32 -> 64-bit multiplies for the LCG
+    and gathers for the ziggurat tables (a scalar loop has neither)."""
+    @njit(error_model=ERROR_MODEL)          # not cached: numba inspects only fresh code
+    def one_draw(P, active, out):
+        normals_lanes(P, active, out, LANES)
+
+    P = pcg_lanes([np.random.default_rng(s) for s in SEEDS])
+    out = np.zeros(LANES)
+    one_draw(P, np.ones(LANES, dtype=np.bool_), out)
+    asm = one_draw.inspect_asm(one_draw.signatures[0])
+    assert "vpmuludq" in asm and "gatherq" in asm, "lane loop not vectorised"
+    np.testing.assert_array_equal(out, [np.random.default_rng(s).standard_normal()
+                                        for s in SEEDS])

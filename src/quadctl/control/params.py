@@ -56,6 +56,7 @@ class FLParams(Controller):
     literal: bool = False
 
     step: ClassVar = fl.fl_step
+    step_lanes: ClassVar = fl.fl_step_lanes
     internals: ClassVar[tuple] = fl.FL_INTERNALS
 
     @property

@@ -30,7 +30,12 @@ and u2 = phi'' / l, u3 = theta'' / l, u4 = psi''. u1 = f / m in the paper's norm
 The Omega x J Omega of M cancels in Omega': the paper's plant has no gyroscopic coupling.
 
 Compiled with numba (`quadctl.control.compiled`): scalar code on local values, no arrays
-allocated. R and Omega come from the measurement (``uses_rotation``).
+allocated. R and Omega come from the measurement (``uses_rotation``). The law is written once,
+on values (`geometric_law`, `geometric_u_law`, `geometric_wrench_law`), with the feed-forward
+switch as a select: the steps apply it to one vehicle, the lane steps (`geometric_step_lanes`,
+`geometric_wrench_step_lanes`) to the columns of a lane group (`quadctl.sim.lanes`) in a loop
+that LLVM vectorises (square roots are instructions; the sines and cosines of the measured
+angles that `euler_accelerations` needs are libm's, taken in a loop of their own before it).
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from typing import Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from quadctl._jit import lane as at
 from quadctl.control.interface import (
     R_ACC, R_DPSI, R_JERK, R_POS, R_PSI, R_VEL, Y_EULER, Y_EULER_RATES, Y_OMEGA, Y_POS, Y_R,
     Y_VEL, Controller, compiled,
@@ -66,18 +72,15 @@ GE_INTERNALS = ("e_R_x", "e_R_y", "e_R_z", "e_Omega_x", "e_Omega_y", "e_Omega_z"
 
 
 @compiled
-def euler_accelerations(phi, theta, dphi, dtheta, dpsi, ap, aq, ar):
-    """Z-Y-X Euler-angle accelerations (phi'', theta'', psi'') that give the body angular
-    acceleration (ap, aq, ar): eta'' = W^-1 (Omega' - W' eta'), where Omega = W(eta) eta',
+def euler_trig(phi, theta):
+    """(sin phi, cos phi, sin theta, cos theta) by libm."""
+    return math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
 
-        W = [[1, 0, -sin th], [0, cos ph, sin ph cos th], [0, -sin ph, cos ph cos th]],
 
-    the body rates of `quadctl.sensors.estimation.complete_measurement`. Singular at
-    cos theta = 0 (the engine stops a run at |theta| = 90 deg)."""
-    sph = math.sin(phi)
-    cph = math.cos(phi)
-    sth = math.sin(theta)
-    cth = math.cos(theta)
+@compiled
+def euler_accelerations_trig(sph, cph, sth, cth, dphi, dtheta, dpsi, ap, aq, ar):
+    """`euler_accelerations` from the sines and cosines of phi and theta (sph, cph, sth, cth)
+    instead of the angles."""
     # W' eta'
     w0 = -cth * dtheta * dpsi
     w1 = -sph * dphi * dtheta + (cph * cth * dphi - sph * sth * dtheta) * dpsi
@@ -94,6 +97,20 @@ def euler_accelerations(phi, theta, dphi, dtheta, dpsi, ap, aq, ar):
 
 
 @compiled
+def euler_accelerations(phi, theta, dphi, dtheta, dpsi, ap, aq, ar):
+    """Z-Y-X Euler-angle accelerations (phi'', theta'', psi'') that give the body angular
+    acceleration (ap, aq, ar): eta'' = W^-1 (Omega' - W' eta'), where Omega = W(eta) eta',
+
+        W = [[1, 0, -sin th], [0, cos ph, sin ph cos th], [0, -sin ph, cos ph cos th]],
+
+    the body rates of `quadctl.sensors.estimation.complete_measurement`. Singular at
+    cos theta = 0 (the engine stops a run at |theta| = 90 deg). The sines and cosines are
+    libm's (`euler_trig`)."""
+    sph, cph, sth, cth = euler_trig(phi, theta)
+    return euler_accelerations_trig(sph, cph, sth, cth, dphi, dtheta, dpsi, ap, aq, ar)
+
+
+@compiled
 def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
@@ -104,12 +121,44 @@ def _clip(v, lo, hi):
 
 
 @compiled
-def geometric_law(cp, y, r, internals):
+def _omega_d(cp, r, cps, sps, b3x, b3y, b3z, nA, b1x, b1y, b1z, b2x, b2y, b2z, nC):
+    """Omega_d = vee(R_d^T R_d') from the reference's jerk and psi_d' (module docstring), for
+    R_d = [b1d, b2d, b3d] with |A| = nA and |b3d x b1c| = nC."""
+    m = cp[GE_M]
+    dAx = m * r[R_JERK]
+    dAy = m * r[R_JERK + 1]
+    dAz = m * r[R_JERK + 2]
+    p3 = b3x * dAx + b3y * dAy + b3z * dAz
+    db3x = (dAx - p3 * b3x) / nA
+    db3y = (dAy - p3 * b3y) / nA
+    db3z = (dAz - p3 * b3z) / nA
+    dpsi = r[R_DPSI]
+    t1x, t1y, t1z = _cross(db3x, db3y, db3z, cps, sps, 0.0)
+    t2x, t2y, t2z = _cross(b3x, b3y, b3z, -sps * dpsi, cps * dpsi, 0.0)
+    dCx = t1x + t2x
+    dCy = t1y + t2y
+    dCz = t1z + t2z
+    p2 = b2x * dCx + b2y * dCy + b2z * dCz
+    db2x = (dCx - p2 * b2x) / nC
+    db2y = (dCy - p2 * b2y) / nC
+    db2z = (dCz - p2 * b2z) / nC
+    s1x, s1y, s1z = _cross(db2x, db2y, db2z, b3x, b3y, b3z)
+    s2x, s2y, s2z = _cross(b2x, b2y, b2z, db3x, db3y, db3z)
+    return (b3x * db2x + b3y * db2y + b3z * db2z,
+            b1x * db3x + b1y * db3y + b1z * db3z,
+            b2x * (s1x + s2x) + b2y * (s1y + s2y) + b2z * (s1z + s2z))
+
+
+@compiled
+def geometric_law(cp, y, r, cps, sps):
     """The part of the geometric tracking law (Lee, Leok & McClamroch 2010, (11)-(20)) that
-    both outputs share: writes the internals and returns (f, n, c) with f = A . R e3 the
-    collective thrust [N] before its clip, n = -k_R e_R - k_Omega e_Omega [N m] (3) and
-    c = Omega x (R^T R_d Omega_d) [rad/s^2] (3), so that the moment of (16) with Omega_d' = 0 is
-    M = n + Omega x J Omega - J c."""
+    both outputs share, on values: `y` the measurement (N_Y) and `r` the reference (N_R), as
+    tuples or arrays, (cps, sps) = (cos psi_d, sin psi_d), which the lanes of a group share. Returns
+    ((f, n, c), internals): f = A . R e3 the collective thrust [N] before its clip,
+    n = -k_R e_R - k_Omega e_Omega [N m] (3) and c = Omega x (R^T R_d Omega_d) [rad/s^2] (3),
+    so that the moment of (16) with Omega_d' = 0 is M = n + Omega x J Omega - J c; the
+    internals as a tuple (GE_INTERNALS). No branches (the feed-forward switch is a select),
+    so that the lane steps vectorise it."""
     m = cp[GE_M]
     g = cp[GE_G]
     kx = cp[GE_KX]
@@ -125,41 +174,19 @@ def geometric_law(cp, y, r, internals):
     b3y = Ay / nA
     b3z = Az / nA
     # R_d = [b1d, b2d, b3d] from b3d and the heading b1c of psi_d.
-    cps = math.cos(r[R_PSI])
-    sps = math.sin(r[R_PSI])
     Cx, Cy, Cz = _cross(b3x, b3y, b3z, cps, sps, 0.0)
     nC = math.sqrt(Cx * Cx + Cy * Cy + Cz * Cz)
     b2x = Cx / nC
     b2y = Cy / nC
     b2z = Cz / nC
     b1x, b1y, b1z = _cross(b2x, b2y, b2z, b3x, b3y, b3z)
-    # Omega_d = vee(R_d^T R_d') from the reference's jerk and psi_d' (Omega_d' = 0).
-    wdx = 0.0
-    wdy = 0.0
-    wdz = 0.0
-    if cp[GE_FF] != 0.0:
-        dAx = m * r[R_JERK]
-        dAy = m * r[R_JERK + 1]
-        dAz = m * r[R_JERK + 2]
-        p3 = b3x * dAx + b3y * dAy + b3z * dAz
-        db3x = (dAx - p3 * b3x) / nA
-        db3y = (dAy - p3 * b3y) / nA
-        db3z = (dAz - p3 * b3z) / nA
-        dpsi = r[R_DPSI]
-        t1x, t1y, t1z = _cross(db3x, db3y, db3z, cps, sps, 0.0)
-        t2x, t2y, t2z = _cross(b3x, b3y, b3z, -sps * dpsi, cps * dpsi, 0.0)
-        dCx = t1x + t2x
-        dCy = t1y + t2y
-        dCz = t1z + t2z
-        p2 = b2x * dCx + b2y * dCy + b2z * dCz
-        db2x = (dCx - p2 * b2x) / nC
-        db2y = (dCy - p2 * b2y) / nC
-        db2z = (dCz - p2 * b2z) / nC
-        s1x, s1y, s1z = _cross(db2x, db2y, db2z, b3x, b3y, b3z)
-        s2x, s2y, s2z = _cross(b2x, b2y, b2z, db3x, db3y, db3z)
-        wdx = b3x * db2x + b3y * db2y + b3z * db2z
-        wdy = b1x * db3x + b1y * db3y + b1z * db3z
-        wdz = b2x * (s1x + s2x) + b2y * (s1y + s2y) + b2z * (s1z + s2z)
+    # Omega_d from the reference's jerk and psi_d' (Omega_d' = 0), or zero.
+    ff = cp[GE_FF] != 0.0
+    wfx, wfy, wfz = _omega_d(cp, r, cps, sps, b3x, b3y, b3z, nA, b1x, b1y, b1z, b2x, b2y, b2z,
+                             nC)
+    wdx = wfx if ff else 0.0
+    wdy = wfy if ff else 0.0
+    wdz = wfz if ff else 0.0
     # Measured attitude: the columns of R (row-major in y[Y_R:Y_R + 9]).
     r00 = y[Y_R]
     r01 = y[Y_R + 1]
@@ -198,48 +225,40 @@ def geometric_law(cp, y, r, internals):
     kW = cp[GE_KW]
     cx, cy, cz = _cross(Wx, Wy, Wz, wcx, wcy, wcz)
     f = Ax * r02 + Ay * r12 + Az * r22
-    internals[0] = eRx
-    internals[1] = eRy
-    internals[2] = eRz
-    internals[3] = eWx
-    internals[4] = eWy
-    internals[5] = eWz
-    internals[6] = psi_R
-    internals[7] = wdx
-    internals[8] = wdy
-    internals[9] = wdz
-    return (f, -kR * eRx - kW * eWx, -kR * eRy - kW * eWy, -kR * eRz - kW * eWz, cx, cy, cz)
+    out = (f, -kR * eRx - kW * eWx, -kR * eRy - kW * eWy, -kR * eRz - kW * eWz, cx, cy, cz)
+    return out, (eRx, eRy, eRz, eWx, eWy, eWz, psi_R, wdx, wdy, wdz)
 
 
 @compiled
-def geometric_step(cp, cs, t, y, r, u, internals, work):
-    """One control step of the geometric tracking law (Lee, Leok & McClamroch 2010, (11)-(20)),
-    its moment mapped to the paper's inputs u1..u4 (see the module docstring). Stateless."""
-    f, nx, ny, nz, cx, cy, cz = geometric_law(cp, y, r, internals)
+def geometric_u_law(cp, y, r, cps, sps, trig):
+    """The geometric law with its moment mapped to the paper's inputs u1..u4 (module
+    docstring), on values as `geometric_law`; `trig` = `euler_trig` of the measured phi and
+    theta. Returns (u, internals) as tuples."""
+    (f, nx, ny, nz, cx, cy, cz), internals = geometric_law(cp, y, r, cps, sps)
     # Omega' = J^-1 (M - Omega x J Omega)
     #        = J^-1 (-k_R e_R - k_Omega e_Omega) - Omega x (E^T Omega_d)
     ap = nx / cp[GE_J] - cx
     aq = ny / cp[GE_J + 1] - cy
     ar = nz / cp[GE_J + 2] - cz
-    ddphi, ddtheta, ddpsi = euler_accelerations(
-        y[Y_EULER], y[Y_EULER + 1], y[Y_EULER_RATES], y[Y_EULER_RATES + 1],
-        y[Y_EULER_RATES + 2], ap, aq, ar)
-    u[0] = _clip(f / cp[GE_M], cp[GE_U1MIN], cp[GE_U1MAX])
-    u[1] = ddphi / cp[GE_L]
-    u[2] = ddtheta / cp[GE_L]
-    u[3] = ddpsi
+    sph, cph, sth, cth = trig
+    ddphi, ddtheta, ddpsi = euler_accelerations_trig(
+        sph, cph, sth, cth, y[Y_EULER_RATES], y[Y_EULER_RATES + 1], y[Y_EULER_RATES + 2],
+        ap, aq, ar)
+    u = (_clip(f / cp[GE_M], cp[GE_U1MIN], cp[GE_U1MAX]), ddphi / cp[GE_L], ddtheta / cp[GE_L],
+         ddpsi)
+    return u, internals
 
 
 @compiled
-def geometric_wrench_step(cp, cs, t, y, r, u, internals, work):
-    """One control step of the geometric tracking law with its body wrench as the output
-    (``output = "wrench"``): u = [f, M] with the thrust f = A . R e3 [N] (clipped to m times
-    the u1 clip) and the moment of eq. (16) with Omega_d' = 0 [N m],
+def geometric_wrench_law(cp, y, r, cps, sps):
+    """The geometric law with its body wrench as the output, on values as `geometric_law`:
+    u = [f, M] with the thrust f = A . R e3 [N] (clipped to m times the u1 clip) and the
+    moment of eq. (16) with Omega_d' = 0 [N m],
 
         M = -k_R e_R - k_Omega e_Omega + Omega x J Omega - J (Omega x R^T R_d Omega_d),
 
-    J the model's diag(J1, J2, J3). Stateless."""
-    f, nx, ny, nz, cx, cy, cz = geometric_law(cp, y, r, internals)
+    J the model's diag(J1, J2, J3). Returns (u, internals) as tuples."""
+    (f, nx, ny, nz, cx, cy, cz), internals = geometric_law(cp, y, r, cps, sps)
     m = cp[GE_M]
     J1 = cp[GE_J]
     J2 = cp[GE_J + 1]
@@ -248,10 +267,118 @@ def geometric_wrench_step(cp, cs, t, y, r, u, internals, work):
     Wy = y[Y_OMEGA + 1]
     Wz = y[Y_OMEGA + 2]
     gx, gy, gz = _cross(Wx, Wy, Wz, J1 * Wx, J2 * Wy, J3 * Wz)
-    u[0] = m * _clip(f / m, cp[GE_U1MIN], cp[GE_U1MAX])
-    u[1] = nx + gx - J1 * cx
-    u[2] = ny + gy - J2 * cy
-    u[3] = nz + gz - J3 * cz
+    u = (m * _clip(f / m, cp[GE_U1MIN], cp[GE_U1MAX]), nx + gx - J1 * cx, ny + gy - J2 * cy,
+         nz + gz - J3 * cz)
+    return u, internals
+
+
+@compiled
+def _r_tuple(r):
+    """The reference array r (N_R floats) as a tuple."""
+    return (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
+            r[13], r[14], r[15], r[16], r[17])
+
+
+@compiled
+def _y_lane(ys, i):
+    """Column i of a lane group's (N_Y, LANES) measurement (its flat view) as a tuple, with
+    constant indices."""
+    return (ys[at(0, i)], ys[at(1, i)], ys[at(2, i)], ys[at(3, i)], ys[at(4, i)],
+            ys[at(5, i)], ys[at(6, i)], ys[at(7, i)], ys[at(8, i)], ys[at(9, i)],
+            ys[at(10, i)], ys[at(11, i)], ys[at(12, i)], ys[at(13, i)], ys[at(14, i)],
+            ys[at(15, i)], ys[at(16, i)], ys[at(17, i)], ys[at(18, i)], ys[at(19, i)],
+            ys[at(20, i)], ys[at(21, i)], ys[at(22, i)], ys[at(23, i)])
+
+
+@compiled
+def _store(a, v):
+    """a[:len(v)] = the tuple v."""
+    for i in range(len(v)):
+        a[i] = v[i]
+
+
+@compiled
+def _put_lane(us, it, i, u, internals):
+    """Column i of a lane group's output U (4 rows) and internals (10 rows), flat views, <- u,
+    internals, with constant indices."""
+    us[at(0, i)] = u[0]
+    us[at(1, i)] = u[1]
+    us[at(2, i)] = u[2]
+    us[at(3, i)] = u[3]
+    it[at(0, i)] = internals[0]
+    it[at(1, i)] = internals[1]
+    it[at(2, i)] = internals[2]
+    it[at(3, i)] = internals[3]
+    it[at(4, i)] = internals[4]
+    it[at(5, i)] = internals[5]
+    it[at(6, i)] = internals[6]
+    it[at(7, i)] = internals[7]
+    it[at(8, i)] = internals[8]
+    it[at(9, i)] = internals[9]
+
+
+@compiled
+def geometric_step(cp, cs, t, y, r, u, internals, work):
+    """One control step of the geometric tracking law (Lee, Leok & McClamroch 2010, (11)-(20)),
+    its moment mapped to the paper's inputs u1..u4 (see the module docstring): `geometric_u_law`
+    on the arrays of one vehicle (read where the law uses them), with libm's sines and
+    cosines. Stateless."""
+    uu, it = geometric_u_law(cp, y, r, math.cos(r[R_PSI]), math.sin(r[R_PSI]),
+                             euler_trig(y[Y_EULER], y[Y_EULER + 1]))
+    _store(u, uu)
+    _store(internals, it)
+
+
+@compiled
+def geometric_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
+    """`geometric_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`): column
+    l of Y, U, INT, W is lane l's. cos psi_d, sin psi_d are taken once (the lanes share the
+    reference); a first loop over the lanes takes libm's sines and cosines of each lane's
+    measured phi and theta (`euler_trig`, the calls `geometric_step` makes) into rows 0-3 of W;
+    the second is `geometric_u_law`, which LLVM vectorises. Every lane gets `geometric_step`'s
+    bits, so none needs the engine's scalar fall-back."""
+    rt = _r_tuple(r)
+    cps = math.cos(rt[R_PSI])
+    sps = math.sin(rt[R_PSI])
+    ys = Y.reshape(-1)
+    us = U.reshape(-1)
+    it = INT.reshape(-1)
+    ws = W.reshape(-1)
+    for i in range(n):
+        sph, cph, sth, cth = euler_trig(ys[at(Y_EULER, i)], ys[at(Y_EULER + 1, i)])
+        ws[at(0, i)] = sph
+        ws[at(1, i)] = cph
+        ws[at(2, i)] = sth
+        ws[at(3, i)] = cth
+    for i in range(n):
+        trig = (ws[at(0, i)], ws[at(1, i)], ws[at(2, i)], ws[at(3, i)])
+        uu, iv = geometric_u_law(cp, _y_lane(ys, i), rt, cps, sps, trig)
+        _put_lane(us, it, i, uu, iv)
+
+
+@compiled
+def geometric_wrench_step(cp, cs, t, y, r, u, internals, work):
+    """One control step of the geometric tracking law with its body wrench as the output
+    (``output = "wrench"``): `geometric_wrench_law` on the arrays of one vehicle. Stateless."""
+    uu, it = geometric_wrench_law(cp, y, r, math.cos(r[R_PSI]), math.sin(r[R_PSI]))
+    _store(u, uu)
+    _store(internals, it)
+
+
+@compiled
+def geometric_wrench_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
+    """`geometric_wrench_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`):
+    cos psi_d, sin psi_d once for the group, then one loop over the lanes, with square roots
+    but no libm call, which LLVM vectorises. Every lane gets `geometric_wrench_step`'s bits."""
+    rt = _r_tuple(r)
+    cps = math.cos(rt[R_PSI])
+    sps = math.sin(rt[R_PSI])
+    ys = Y.reshape(-1)
+    us = U.reshape(-1)
+    it = INT.reshape(-1)
+    for i in range(n):
+        uu, iv = geometric_wrench_law(cp, _y_lane(ys, i), rt, cps, sps)
+        _put_lane(us, it, i, uu, iv)
 
 
 class GeometricParams(Controller):
@@ -290,6 +417,7 @@ class GeometricParams(Controller):
     u1_max_g: Pos = 2.5
 
     step: ClassVar = geometric_step
+    step_lanes: ClassVar = geometric_step_lanes
     internals: ClassVar[tuple] = GE_INTERNALS
     uses_rotation: ClassVar[bool] = True
 
@@ -330,4 +458,5 @@ class GeometricWrenchParams(GeometricParams):
     kind: Literal["geometric-wrench"] = "geometric-wrench"
 
     step: ClassVar = geometric_wrench_step
+    step_lanes: ClassVar = geometric_wrench_step_lanes
     output: ClassVar[str] = "wrench"

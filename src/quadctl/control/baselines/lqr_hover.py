@@ -28,6 +28,9 @@ any control rate, and tends to the continuous one as T -> 0 (at 1 kHz they diffe
 ``riccati = "continuous"`` uses ``solve_continuous_are`` instead (K = R^-1 B^T P).
 
 Compiled with numba (`quadctl.control.compiled`); the gain is computed once in `init` (Python).
+The law is written once, on values (`lqr_law`): `lqr_step` applies it to one vehicle,
+`lqr_step_lanes` to the columns of a lane group (`quadctl.sim.lanes`), in a loop that LLVM
+vectorises (the one sine and cosine, of psi_d, is shared by the lanes).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ import numpy as np
 from pydantic import Field
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
+from quadctl._jit import lane as at
 from quadctl.control.interface import (
     R_ACC, R_DDPSI, R_DPSI, R_JERK, R_POS, R_PSI, R_SNAP, R_VEL, Y_EULER, Y_EULER_RATES, Y_POS,
     Y_VEL, Controller, compiled,
@@ -135,12 +139,13 @@ def wrap_angle(a):
 
 
 @compiled
-def lqr_step(cp, cs, t, y, r, u, internals, work):
-    """One control step of u = u_hover + u_ff - K (x - x_ref) (module docstring). Stateless."""
+def lqr_law(cp, y, r, c, s):
+    """u = u_hover + u_ff - K (x - x_ref) (module docstring) on values: `y` the measurement's
+    first 12 and `r` the reference (N_R), as tuples or arrays; (c, s) = (cos psi_d, sin psi_d),
+    which the lanes of a group share. Returns (u, internals) as tuples. `lqr_step` and
+    `lqr_step_lanes` are this law for one vehicle and for the lanes of a group: the same bits."""
     g = cp[LQ_G]
     l = cp[LQ_L]
-    c = math.cos(r[R_PSI])
-    s = math.sin(r[R_PSI])
     # Errors in the heading frame of psi_d.
     ex = y[Y_POS] - r[R_POS]
     ey = y[Y_POS + 1] - r[R_POS + 1]
@@ -169,12 +174,58 @@ def lqr_step(cp, cs, t, y, r, u, internals, work):
     e10 = y[Y_EULER_RATES + 1] - jhx / g
     e11 = y[Y_EULER_RATES + 2] - r[R_DPSI]
     u1 = g + r[R_ACC + 2] - _krow(cp, 0, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
-    u[0] = min(max(u1, cp[LQ_U1MIN]), cp[LQ_U1MAX])
-    u[1] = -shy / (g * l) - _krow(cp, 1, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
-    u[2] = shx / (g * l) - _krow(cp, 2, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
-    u[3] = r[R_DDPSI] - _krow(cp, 3, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
-    internals[0] = phi_ref
-    internals[1] = theta_ref
+    u = (min(max(u1, cp[LQ_U1MIN]), cp[LQ_U1MAX]),
+         -shy / (g * l) - _krow(cp, 1, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11),
+         shx / (g * l) - _krow(cp, 2, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11),
+         r[R_DDPSI] - _krow(cp, 3, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11))
+    return u, (phi_ref, theta_ref)
+
+
+@compiled
+def _ref_tuple(r):
+    """The reference array r (N_R floats) as a tuple."""
+    return (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
+            r[13], r[14], r[15], r[16], r[17])
+
+
+@compiled
+def lqr_step(cp, cs, t, y, r, u, internals, work):
+    """One control step of u = u_hover + u_ff - K (x - x_ref) (module docstring): `lqr_law` on
+    the arrays of one vehicle (read where the law uses them: as tuples loaded up front they
+    cost ~3 ns more here, in spilled registers). Stateless."""
+    uu, it = lqr_law(cp, y, r, math.cos(r[R_PSI]), math.sin(r[R_PSI]))
+    u[0] = uu[0]
+    u[1] = uu[1]
+    u[2] = uu[2]
+    u[3] = uu[3]
+    internals[0] = it[0]
+    internals[1] = it[1]
+
+
+@compiled
+def lqr_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
+    """`lqr_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`): column l of
+    Y, U, INT is lane l's. The sine and cosine of psi_d (libm, as `lqr_step` takes them) are
+    taken once for the group, since the lanes share the reference; the loop over the lanes is
+    `lqr_law` (arithmetic and `floor` only), which LLVM vectorises. Every lane gets
+    `lqr_step`'s bits, so none needs the engine's scalar fall-back."""
+    rt = _ref_tuple(r)
+    c = math.cos(rt[R_PSI])
+    s = math.sin(rt[R_PSI])
+    ys = Y.reshape(-1)
+    us = U.reshape(-1)
+    it = INT.reshape(-1)
+    for i in range(n):
+        yt = (ys[at(0, i)], ys[at(1, i)], ys[at(2, i)], ys[at(3, i)],
+              ys[at(4, i)], ys[at(5, i)], ys[at(6, i)], ys[at(7, i)],
+              ys[at(8, i)], ys[at(9, i)], ys[at(10, i)], ys[at(11, i)])
+        uu, iv = lqr_law(cp, yt, rt, c, s)
+        us[at(0, i)] = uu[0]
+        us[at(1, i)] = uu[1]
+        us[at(2, i)] = uu[2]
+        us[at(3, i)] = uu[3]
+        it[at(0, i)] = iv[0]
+        it[at(1, i)] = iv[1]
 
 
 class LQRParams(Controller):
@@ -209,6 +260,7 @@ class LQRParams(Controller):
     u1_max_g: Pos = 2.5
 
     step: ClassVar = lqr_step
+    step_lanes: ClassVar = lqr_step_lanes
     internals: ClassVar[tuple] = LQ_INTERNALS
 
     def gain(self, model, control_period: float) -> np.ndarray:

@@ -34,7 +34,11 @@ The loops, from the outside in (inertial frame, z up; e3 = [0, 0, 1]):
 
 State (advanced in place every control step): velocity integrators (3), rate integrators (3),
 the previous body rate (3), the filtered angular acceleration (3), the previous thrust u1.
-Compiled with numba (`quadctl.control.compiled`): scalar code, no arrays allocated.
+Compiled with numba (`quadctl.control.compiled`): scalar code, no arrays allocated. It has no
+lane step (`Controller.step_lanes`): the yaw weighting of the attitude P takes acos and asin of
+each vehicle's quaternion error (and the cosine and sine of the results): libm calls, which
+stop a loop over lanes from vectorising (quadctl has vectorisable forms of sin and cos only,
+`quadctl._vecmath`). The lane engine calls `pid_step` lane by lane.
 """
 
 from __future__ import annotations

@@ -35,6 +35,43 @@ def test_borrowed_view_aliases_the_array():
     np.testing.assert_array_equal(a, [2.0, 4.0, 6.0, 8.0, 10.0])
 
 
+@njit(inline="always")
+def _bump(a, j):
+    v = a[0, j] + 1.0
+    a[0, j] = v
+    return v
+
+
+@njit
+def _bump_twice(a, j):
+    a = borrow(a)
+    _bump(a, j)
+    return _bump(a, j)         # its store is the function's last: nothing reads it afterwards
+
+
+@njit
+def _keep_row(m, keep):
+    m = borrow(m)
+    for k in range(3):
+        row = (m, 0, 1, keep)      # an array in a tuple, stored through after a branch
+        a = row[0]
+        if row[3]:
+            a[14] = k * 1.0
+
+
+def test_borrow_keeps_last_store():
+    """Numba 0.68's dead-code pass dropped the last store of an inlined kernel into a borrowed
+    array (an inlined `borrow` defined the view in a block after its uses, so the alias
+    analysis missed it): the lane engine's last metric and a generator's last state were lost.
+    `borrow` is now called, not inlined, and declared an alias (quadctl._jit)."""
+    a = np.full((1, 1), 7.0)
+    assert _bump_twice(a, 0) == 9.0
+    assert a[0, 0] == 9.0
+    m = np.zeros(22)
+    _keep_row(m, True)
+    assert m[14] == 2.0
+
+
 def test_borrowed_generator_draws_the_generators_stream():
     got = _normals(np.random.default_rng(5), 100)
     np.testing.assert_array_equal(got, np.random.default_rng(5).standard_normal(100))

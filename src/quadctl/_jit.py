@@ -20,8 +20,9 @@ from pathlib import Path
 import llvmlite.binding as llvm_binding
 import numba
 from numba import njit, types
-from numba.core import cgutils
+from numba.core import cgutils, ir_utils
 from numba.extending import intrinsic, overload
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 
 def _source_digest() -> str:
@@ -100,6 +101,85 @@ def lane(row, col):
     return row * LANES + col
 
 
+# A *row* says where one run's vector of values (metrics, sensor state, measurement...) is kept
+# in an array a: row = (j, s, keep), entry i at a[j + s * i]. One run's own 1-D array has the
+# row `single()`; lane l of a lane group's (rows, LANES) array, seen flat, has `column(l, keep)`.
+# The kernels that write such vectors (`quadctl.sim.kernel.update_metrics`,
+# `quadctl.sensors.estimation.measure_row`) are written once on (array, row), for the single run
+# and for the lane loop, where the constant stride LANES lets LLVM vectorise over l. `keep`
+# False makes every `put` store the old value back: a lane that has ended is left as it was,
+# without a branch in the lane loop.
+
+def _flat_py(a):
+    if not a.flags.c_contiguous:      # a reshaped copy would not take the loop's stores
+        raise ValueError("lane arrays must be C-contiguous")
+    return a.reshape(-1)
+
+
+@intrinsic
+def _flat_ir(typingctx, a):
+    """The flat view ``a.reshape(-1)`` of the C-ordered array `a`, built in registers.
+
+    numba's reshape calls a C helper on a copy of the shape and strides in memory, and the view
+    it returns is reference-counted: LLVM then cannot keep the view's data pointer out of a
+    loop that stores into it ("cannot identify array bounds"), and every call a loop makes
+    with the view increments and decrements its count (a call: the loop does not vectorise).
+    This view has no reference count of its own (as `borrow`): it is valid while `a` is."""
+    if not (isinstance(a, types.Array) and a.layout == "C"):
+        return None
+    view_type = a.copy(ndim=1, layout="C")
+
+    def codegen(context, builder, sig, args):
+        src = context.make_array(sig.args[0])(context, builder, value=args[0])
+        view = context.make_array(sig.return_type)(context, builder)
+        context.populate_array(
+            view, data=src.data, shape=cgutils.pack_array(builder, [src.nitems]),
+            strides=cgutils.pack_array(builder, [src.itemsize]), itemsize=src.itemsize,
+            meminfo=cgutils.get_null_value(src.meminfo.type), parent=None)
+        return view._getvalue()
+
+    return view_type(a), codegen
+
+
+# flat(a): the flat view of a lane group's (rows, LANES) array, read with `lane(row, col)`;
+# under NUMBA_DISABLE_JIT, ``a.reshape(-1)`` (which must then be a view, not a copy).
+flat = _flat_py if numba.config.DISABLE_JIT else _flat_ir
+
+
+def _fixed_tuple_py(a, n):
+    return tuple(a[:n])
+
+
+# fixed_tuple(a, N): the first N entries of array a as a tuple, N a compile-time constant (a
+# loop then knows they do not change while it stores into arrays a might alias).
+fixed_tuple = _fixed_tuple_py if numba.config.DISABLE_JIT else to_fixed_tuple
+
+
+@hot
+def single():
+    """The row of a 1-D array: entry i is a[i]."""
+    return (0, 1, True)
+
+
+@hot
+def column(col, keep):
+    """The row of lane `col` in the flat view of a (rows, LANES) array; stores only if `keep`."""
+    return (col, LANES, keep)
+
+
+@hot
+def get(a, row, i):
+    """Entry i of `row` in a."""
+    return a[row[0] + row[1] * i]
+
+
+@hot
+def put(a, row, i, v):
+    """Set entry i of `row` in a to v (if the row keeps its stores; else the old value stays)."""
+    j = row[0] + row[1] * i
+    a[j] = v if row[2] else a[j]
+
+
 def borrow(obj):
     """A view of the array (or numpy Generator, or tuple of either) `obj` that numba's runtime
     does not count.
@@ -154,7 +234,7 @@ def _borrowed_tuple(typingctx, obj):
     return obj(obj), codegen
 
 
-@overload(borrow, inline="always")
+@overload(borrow)
 def _borrow_overload(obj):
     if isinstance(obj, types.UniTuple) and isinstance(
             obj.dtype, (types.Array, types.NumPyRandomGeneratorType)):
@@ -169,3 +249,20 @@ def _borrow_overload(obj):
         return _borrowed_view(obj)
 
     return impl
+
+
+def _alias_of_first_argument(lhs, args, alias_map, arg_aliases):
+    ir_utils._add_alias(lhs, args[0].name, alias_map, arg_aliases)
+
+
+# A borrowed view is the same memory as its array, and numba's dead-code pass (`remove_dead`)
+# must know it: it keeps a store into an array that nothing reads afterwards only if the array
+# aliases an argument. Two things see to it. The overload of `borrow` is not inlined into the
+# numba IR: numba 0.68's alias analysis walks the blocks once, in order, and an inlined body
+# puts the view's definition in a block after the statements that use it, so that the last
+# store of an inlined kernel into a borrowed array was dropped (it hit the lane engine's
+# metrics and the in-lane normals; LLVM inlines the compiled call anyway). And the view is
+# declared an alias of its argument (tests/test_lanes.py::test_borrow_keeps_last_store).
+for _name in ("borrow", "_borrowed_view", "_borrowed_tuple", "_flat_ir"):
+    ir_utils.alias_func_extensions[(_name, __name__)] = _alias_of_first_argument
+

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-from quadctl._jit import hot
+from quadctl._jit import flat, hot
 from quadctl._jit import lane as at
 
 # Controller parameter vector.
@@ -245,11 +245,11 @@ def fl_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     diverges gives the same non-finite u as `fl_step`)."""
     rt = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
           r[13], r[14], r[15], r[16], r[17])
-    ys = Y.reshape(-1)
-    ss = CS.reshape(-1)
-    us = U.reshape(-1)
-    it = INT.reshape(-1)
-    ws = W.reshape(-1)
+    ys = flat(Y)
+    ss = flat(CS)
+    us = flat(U)
+    it = flat(INT)
+    ws = flat(W)
     for i in range(n):
         cph, sph, cth, sth = fl_trig(ys[at(3, i)], ys[at(4, i)])
         ws[at(0, i)] = cph

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 
 import numpy as np
-from quadctl._jit import hot
+from quadctl._jit import flat, hot
 from quadctl._jit import lane as at
 from quadctl._vecmath import sincos, sincos_lanes
 from scipy.linalg import expm
@@ -262,10 +262,10 @@ def smc_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     then takes that lane's step with `smc_step`)."""
     rt = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
           r[13], r[14], r[15], r[16], r[17])
-    ys = Y.reshape(-1)
-    ss = CS.reshape(-1)
-    us = U.reshape(-1)
-    it = INT.reshape(-1)
+    ys = flat(Y)
+    ss = flat(CS)
+    us = flat(U)
+    it = flat(INT)
     for i in range(n):
         yt = (ys[at(0, i)], ys[at(1, i)], ys[at(2, i)], ys[at(3, i)],
               ys[at(4, i)], ys[at(5, i)], ys[at(6, i)], ys[at(7, i)],

@@ -456,8 +456,7 @@ def policy_step(ctrl_key, cp, cs, t, y, r, u, internals, work):
     """One step of the controller whose kernel key is `ctrl_key` (`controller_step`, as the
     engine's loop calls it): u from the measurement y and the reference r.
 
-    No `borrow` here: numba's dead-code elimination does not know that a borrowed view aliases
-    its argument, and drops a write to it that no later statement reads (the controller's last
-    state update, here; inside the loops of `env_step` and `env_reset` every write is read on
-    the next pass)."""
+    No `borrow` here: one step has no loop whose reference counts it would save. (Before
+    0.5.0 a borrowed view lost its last write here, to numba's dead-code pass: see
+    `quadctl._jit`, where that is now fixed.)"""
     controller_step(ctrl_key, cp, cs, t, y, r, u, internals, work)

@@ -10,7 +10,7 @@ controller's model (eq. (4) and eqs. (8)-(10)) and then takes the same chain.
 
 from __future__ import annotations
 
-from quadctl._jit import hot
+from quadctl._jit import flat, hot
 from quadctl._jit import lane as at
 from quadctl.plant.interface import register_plant
 from quadctl.plant.model import (
@@ -102,10 +102,9 @@ def euler_config(x, p):
 
 
 @hot
-def euler_actuate(u, x, p, cmd):
-    """u <- what the rotors produce under the per-rotor force limits (nothing when unlimited);
-    cmd = u. Returns (max |F_i| of the forces the rotors produce, by the mixer of the
-    controller's model, and whether a limit clipped one of them)."""
+def rotor_forces_check(u, p):
+    """(max |F_i|, whether a limit clips one) of the forces F = MIX u (eq. (4)) clipped to the
+    rotors' range [p[PP_FMIN], p[PP_FMAX]]: a select per rotor, no branch (for the lane loop)."""
     lo = p[PP_FMIN]
     hi = p[PP_FMAX]
     f_max = 0.0
@@ -113,19 +112,52 @@ def euler_actuate(u, x, p, cmd):
     for i in range(4):
         a = PP_MIX + 4 * i
         f_i = p[a] * u[0] + p[a + 1] * u[1] + p[a + 2] * u[2] + p[a + 3] * u[3]
-        if f_i < lo:
-            f_i = lo
-            saturated = True
-        elif f_i > hi:
-            f_i = hi
-            saturated = True
-        if abs(f_i) > f_max:
-            f_max = abs(f_i)
+        clip = f_i < lo or f_i > hi
+        f_i = lo if f_i < lo else (hi if f_i > hi else f_i)
+        saturated = saturated or clip
+        f_max = abs(f_i) if abs(f_i) > f_max else f_max
+    return f_max, saturated
+
+
+@hot
+def euler_actuate(u, x, p, cmd):
+    """u <- what the rotors produce under the per-rotor force limits (nothing when unlimited);
+    cmd = u. Returns (max |F_i| of the forces the rotors produce, by the mixer of the
+    controller's model, and whether a limit clipped one of them)."""
+    f_max, saturated = rotor_forces_check(u, p)
     if saturated:
         limit_rotor_forces(u, p)
     for i in range(4):
         cmd[i] = u[i]
     return f_max, saturated
+
+
+@hot
+def euler_actuate_lanes(U, CMD, p, FM, SAT, active, n):
+    """`euler_actuate` for lanes 0..n-1 (`quadctl.plant.interface`): the limit check in one
+    loop over the lanes (vectorised), the clipped lanes' u replaced lane by lane (rare), then
+    CMD = U. FM[l], SAT[l] (1.0 / 0.0) receive lane l's results."""
+    us = flat(U)
+    cs = flat(CMD)
+    for i in range(n):
+        f_max, saturated = rotor_forces_check(
+            (us[at(0, i)], us[at(1, i)], us[at(2, i)], us[at(3, i)]), p)
+        FM[i] = f_max
+        SAT[i] = 1.0 if saturated else 0.0
+    for i in range(n):
+        if SAT[i] != 0.0 and active[i]:
+            limit_rotor_forces(U[:, i], p)
+    for j in range(4):
+        for i in range(n):
+            cs[at(j, i)] = us[at(j, i)]
+
+
+@hot
+def euler_config_lanes(xs, i, p):
+    """`euler_config` of lane i, read from the flat view xs of the lane group's states."""
+    return (xs[at(0, i)], xs[at(1, i)], xs[at(2, i)], xs[at(3, i)], xs[at(4, i)], xs[at(5, i)],
+            xs[at(6, i)], xs[at(7, i)], xs[at(8, i)], xs[at(9, i)], xs[at(10, i)],
+            xs[at(11, i)])
 
 
 @hot
@@ -170,9 +202,9 @@ def euler_advance_lanes(t, X, XN, CMD, WIND, p, h, n):
     through flat views with the constant row length LANES (`quadctl._jit.lane`), so that LLVM
     sees unit strides and needs no overlap checks between the rows of one array
     (docs/engine.md)."""
-    xs = X.reshape(-1)
-    xn = XN.reshape(-1)
-    cs = CMD.reshape(-1)
+    xs = flat(X)
+    xn = flat(XN)
+    cs = flat(CMD)
     for i in range(n):
         x = (xs[at(0, i)], xs[at(1, i)], xs[at(2, i)], xs[at(3, i)],
              xs[at(4, i)], xs[at(5, i)], xs[at(6, i)], xs[at(7, i)],
@@ -202,10 +234,10 @@ def euler_realised(u, cmd, p):
 
 @hot
 def euler_ground(z, p):
-    """g_r(z) of eq. (3) when the ground effect is on, else 0."""
-    if p[PP_GE] != 0.0:
-        return ground_effect(z, p[PP_A], p[PP_ZCG], p[PP_Z0])
-    return 0.0
+    """g_r(z) of eq. (3) when the ground effect is on, else 0 (branch-free: the lane loop's
+    metrics read it)."""
+    g = ground_effect(z, p[PP_A], p[PP_ZCG], p[PP_Z0])
+    return g if p[PP_GE] != 0.0 else 0.0
 
 
 @hot
@@ -220,6 +252,8 @@ PlantParams.actuate_wrench = euler_actuate_wrench
 PlantParams.actuate_thrusts = euler_actuate_thrusts
 PlantParams.advance = euler_advance
 PlantParams.advance_lanes = euler_advance_lanes
+PlantParams.config_lanes = euler_config_lanes
+PlantParams.actuate_lanes = euler_actuate_lanes
 PlantParams.realised = euler_realised
 PlantParams.ground = euler_ground
 PlantParams.extras = euler_extras

@@ -35,6 +35,15 @@ simulation loop names no plant and each plant's functions are inlined into it:
     lanes; a lane it cannot compute exactly as `advance` does must come out non-finite (the
     engine then recomputes that lane with `advance`). Without it, the engine calls `advance`
     lane by lane.
+``config_lanes(xs, i, p)`` (optional)
+    `config` of lane i of a lane group, read from the flat view ``xs = X.reshape(-1)`` of its
+    states (`quadctl._jit.lane`): the metrics and the sensor of the lane loop read it for all
+    lanes in one loop that LLVM vectorises. Without it, the engine calls `config` lane by lane.
+``actuate_lanes(U, CMD, p, FM, SAT, active, n)`` (optional)
+    `actuate` for lanes 0..n-1 (the controller's output u): column l of U and CMD, FM[l] the
+    largest rotor force, SAT[l] 1.0 if a limit clipped (lanes not `active` may be computed, but
+    need not be). Without it, or for another controller output, the engine calls the chain's
+    entry lane by lane.
 ``realised(u, cmd, p)``
     The input the vehicle receives, in its own normalisation (4 values), for the input metrics.
 ``ground(z, p)``
@@ -71,6 +80,8 @@ class Plant(Params):
     actuate_thrusts: ClassVar = None
     advance: ClassVar = None
     advance_lanes: ClassVar = None
+    config_lanes: ClassVar = None
+    actuate_lanes: ClassVar = None
     realised: ClassVar = None
     ground: ClassVar = None
     extras: ClassVar = None
@@ -167,6 +178,31 @@ def plant_advance_lanes(key, t, X, XN, CMD, WIND, p, h, n):
                         (WIND[0, lane], WIND[1, lane], WIND[2, lane]), p, h)
         for i in range(len(x)):
             XN[i, lane] = x[i]
+
+
+def plant_config_lane(key, X, xs, i, p):
+    """`config` of lane i of a lane group's states X (xs: its flat view): the plant's
+    `config_lanes`, or its `config` of the lane's column."""
+    cls = _plant(key)
+    if cls.config_lanes is not None:
+        return cls.config_lanes(xs, i, p)
+    return cls.config(cls.state(X[:, i]), p)
+
+
+def plant_actuate_lanes(key, output, X, U, CMD, p, FM, SAT, active, n):
+    """The actuator chain for lanes 0..n-1 (`quadctl.sim.lanes`): the plant's `actuate_lanes`
+    for the output "u", else the entry of `plant_actuate_output` lane by lane (active lanes
+    only)."""
+    cls = _plant(key)
+    if str(output) == "u" and cls.actuate_lanes is not None:
+        cls.actuate_lanes(U, CMD, p, FM, SAT, active, n)
+        return
+    entry = getattr(cls, _ENTRY[str(output)])
+    for i in range(n):
+        if active[i]:
+            f_max, saturated = entry(U[:, i], cls.state(X[:, i]), p, CMD[:, i])
+            FM[i] = f_max
+            SAT[i] = 1.0 if saturated else 0.0
 
 
 def plant_realised(key, u, cmd, p):
@@ -270,6 +306,51 @@ def _ol_advance_lanes(key, t, X, XN, CMD, WIND, p, h, n):
                         (WIND[0, lane], WIND[1, lane], WIND[2, lane]), p, h)
             for i in range(len(x)):
                 XN[i, lane] = x[i]
+    return impl_by_lane
+
+
+@overload(plant_config_lane)
+def _ol_config_lane(key, X, xs, i, p):
+    cls = _literal_plant(key)
+    if cls is None:
+        return None
+    if cls.config_lanes is not None:
+        f = cls.config_lanes
+
+        def impl(key, X, xs, i, p):
+            return f(xs, i, p)
+        return impl
+    state = cls.state
+    config = cls.config
+
+    def impl_by_lane(key, X, xs, i, p):
+        return config(state(X[:, i]), p)
+    return impl_by_lane
+
+
+@overload(plant_actuate_lanes)
+def _ol_actuate_lanes(key, output, X, U, CMD, p, FM, SAT, active, n):
+    cls = _literal_plant(key)
+    if cls is None or not isinstance(output, types.StringLiteral):
+        return None
+    if output.literal_value == "u" and cls.actuate_lanes is not None:
+        f = cls.actuate_lanes
+
+        def impl(key, output, X, U, CMD, p, FM, SAT, active, n):
+            f(U, CMD, p, FM, SAT, active, n)
+        return impl
+    entry = getattr(cls, _ENTRY[output.literal_value])
+    if entry is None:
+        raise TypeError(f"plant kind {cls.model_fields['kind'].default!r} does not take a "
+                        f"controller output {output.literal_value!r}")
+    state = cls.state
+
+    def impl_by_lane(key, output, X, U, CMD, p, FM, SAT, active, n):
+        for i in range(n):
+            if active[i]:
+                f_max, saturated = entry(U[:, i], state(X[:, i]), p, CMD[:, i])
+                FM[i] = f_max
+                SAT[i] = 1.0 if saturated else 0.0
     return impl_by_lane
 
 

@@ -16,7 +16,7 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from quadctl._jit import hot
+from quadctl._jit import get, hot, put, single
 from pydantic import Field
 
 from quadctl._params import Params
@@ -116,34 +116,42 @@ def draw_sample(rng, p, e):
 @hot
 def sensor_init(x0, s):
     """Sensor state at t = 0: the previous measurement is the initial configuration, at rest."""
+    sensor_init_row(x0, s, single())
+
+
+@hot
+def sensor_init_row(x0, s, row):
+    """`sensor_init` into a row (`quadctl._jit.single` or a lane's `column`)."""
     for i in range(6):
-        s[i] = x0[i]
-        s[6 + i] = 0.0
+        put(s, row, i, x0[i])
+        put(s, row, 6 + i, 0.0)
 
 
 @hot
 def measure(x, noise_k, p, s, y, first):
     """Measurement y = [q + E, qdot_hat] (eq. (41)) and the update of the rate estimator state s."""
-    mode = int(p[SP_MODE])
+    measure_row(x, (noise_k[0], noise_k[1], noise_k[2], noise_k[3], noise_k[4], noise_k[5]), p,
+                s, y, single(), first)
+
+
+@hot
+def measure_row(x, e, p, s, y, row, first):
+    """`measure` on a row (`quadctl._jit`) of the rate estimator's state s and of the
+    measurement y: the true configuration x and the noise e (6) as tuples, so that the lane
+    loop shares the equations. Branch-free (each rate mode's result is selected), so that the
+    lane loop vectorises; with true rates the estimator's state is left as it was."""
+    true_rates = int(p[SP_MODE]) == RATES_TRUE
     for i in range(6):
-        y[i] = x[i] + noise_k[i]
-    if mode == RATES_TRUE:
-        for i in range(6):
-            y[6 + i] = x[6 + i]
-        return
-    for i in range(6):
-        if first:
-            v = 0.0
-        else:
-            v = p[SP_A] * (y[i] - s[i]) + p[SP_B] * s[6 + i]
+        yi = x[i] + e[i]
+        put(y, row, i, yi)
+        si = get(s, row, i)
+        vi = get(s, row, 6 + i)
+        v = 0.0 if first else p[SP_A] * (yi - si) + p[SP_B] * vi
         lim = p[SP_VMAX] if i < 3 else p[SP_WMAX]
-        if v > lim:
-            v = lim
-        elif v < -lim:
-            v = -lim
-        s[i] = y[i]
-        s[6 + i] = v
-        y[6 + i] = v
+        v = lim if v > lim else (-lim if v < -lim else v)
+        put(s, row, i, si if true_rates else yi)
+        put(s, row, 6 + i, vi if true_rates else v)
+        put(y, row, 6 + i, x[6 + i] if true_rates else v)
 
 
 @hot

@@ -51,7 +51,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 from numba.np.random import _constants as _zig
 
-from quadctl._jit import ERROR_MODEL, LANES, hot
+from quadctl._jit import ERROR_MODEL, LANES, flat, hot
 from quadctl._jit import lane as at
 
 # Rows of the lane state array P (4, LANES), uint64: the 128-bit state and increment of each
@@ -190,38 +190,8 @@ def _pcg64_state(g, l):
 # (indexed by a constant and a variable) and draw a wrong normal after a failed wedge test
 # (cf. numba issues #9778 and #10037 on IR-level inlining).
 
-def _flat_py(a):
-    if not a.flags.c_contiguous:      # a reshaped copy would not take the state's updates
-        raise ValueError("lane arrays must be C-contiguous")
-    return a.reshape(-1)
-
-
 def _lowest_lane_py(mask):
     return (int(mask) & -int(mask)).bit_length() - 1
-
-
-@intrinsic
-def _flat_ir(typingctx, a):
-    """The flat view ``a.reshape(-1)`` of the C-ordered array `a`, built in registers.
-
-    numba's reshape calls a C helper on a copy of the shape and strides in memory; LLVM then
-    cannot keep the view's data pointer out of a loop that stores into the view ("cannot
-    identify array bounds"), and the loop does not vectorise. The view has no reference count
-    of its own (as `quadctl._jit.borrow`): it is valid while `a` is."""
-    if not (isinstance(a, types.Array) and a.layout == "C"):
-        return None
-    view_type = a.copy(ndim=1, layout="C")
-
-    def codegen(context, builder, sig, args):
-        src = context.make_array(sig.args[0])(context, builder, value=args[0])
-        view = context.make_array(sig.return_type)(context, builder)
-        context.populate_array(
-            view, data=src.data, shape=cgutils.pack_array(builder, [src.nitems]),
-            strides=cgutils.pack_array(builder, [src.itemsize]), itemsize=src.itemsize,
-            meminfo=cgutils.get_null_value(src.meminfo.type), parent=None)
-        return view._getvalue()
-
-    return view_type(a), codegen
 
 
 @intrinsic
@@ -237,10 +207,7 @@ def _lowest_lane_ir(typingctx, mask):
     return types.int64(mask), codegen
 
 
-if numba.config.DISABLE_JIT:
-    flat, _lowest_lane = _flat_py, _lowest_lane_py
-else:
-    flat, _lowest_lane = _flat_ir, _lowest_lane_ir
+_lowest_lane = _lowest_lane_py if numba.config.DISABLE_JIT else _lowest_lane_ir
 
 
 # --- Compiled: PCG64 --------------------------------------------------------------------------

@@ -36,6 +36,7 @@ from quadctl import _jit  # noqa: F401  (sets the source-keyed numba cache befor
 from quadctl.sim import kernel
 from quadctl._jit import LANES
 from quadctl.sim.kernel import N_METRICS, REASONS
+from quadctl.sensors.lanerng import pcg_lanes
 from quadctl.sim.lanes import run_lanes
 
 
@@ -250,14 +251,15 @@ def run_group(ki, seeds, *, status, rows, metrics, final_x, final_u, final_int):
     n = len(seeds)
     if not 1 <= n <= LANES:
         raise ValueError(f"a lane group holds 1 to {LANES} runs, not {n}")
-    rngs = [np.random.default_rng(int(s)) for s in seeds]
+    # The noise: each run's own default_rng(seed), drawn in the lanes from its PCG64 state
+    # (`quadctl.sensors.lanerng`: the same bits as the Generator's own draws).
+    pcg = pcg_lanes([np.random.default_rng(int(s)) for s in seeds])
     winds = [wind_generator(int(s)) for s in seeds]
-    # The tuples have LANES entries (their length is part of the compiled type): the padding
-    # lanes are never run, so they may share the first run's generators.
-    rngs += [rngs[0]] * (LANES - n)
+    # The tuple has LANES entries (its length is part of the compiled type): the padding
+    # lanes are never run, so they may share the first run's generator.
     winds += [winds[0]] * (LANES - n)
     run_lanes(ki.plant_key, ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p,
-              tuple(rngs), tuple(winds), ki.wind_p, ki.ctrl_key, ki.ctrl_p, ki.ctrl_s0,
+              pcg, tuple(winds), ki.wind_p, ki.ctrl_key, ki.ctrl_p, ki.ctrl_s0,
               ki.n_work, ki.sim_p, n, status, rows, metrics, final_x, final_u, final_int)
 
 

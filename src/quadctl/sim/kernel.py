@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from quadctl._jit import ERROR_MODEL, borrow, hot
+from quadctl._jit import ERROR_MODEL, borrow, get, hot, put, single
 
 from quadctl.control.interface import N_Y, KernelKey
 from quadctl.control.registry import controller_for_key
@@ -196,16 +196,15 @@ def observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p, rng, s_
 
 
 @hot
-def sense(plant_key, k, x, plant_p, sensor_p, rng, s_sens, e, y, r, sim_p):
-    """`observe` with the reference r of row k given (the lanes of a group share it): the
-    termination check on the true state x, then the measurement y (noise drawn from `rng`).
-    Returns the status (STATUS_COMPLETED to go on)."""
-    c = plant_config(plant_key, x, plant_p)
-    status = STATUS_COMPLETED
+def terminate(c, r, sim_p):
+    """The termination check of a row on the true configuration c (12) and the reference r:
+    STATUS_COMPLETED to go on, else why the run ends (non-finite state, |phi| or |theta| at
+    90 deg, position error beyond sim_p[SP_POSLIM]). Branch-free enough for a lane loop."""
     finite = True
     for i in range(12):
         if not math.isfinite(c[i]):
             finite = False
+    status = STATUS_COMPLETED
     if not finite:
         status = STATUS_NONFINITE_STATE
     elif abs(c[3]) >= 0.5 * math.pi or abs(c[4]) >= 0.5 * math.pi:
@@ -216,6 +215,16 @@ def sense(plant_key, k, x, plant_p, sensor_p, rng, s_sens, e, y, r, sim_p):
     err = math.sqrt(ex * ex + ey * ey + ez * ez)
     if status == STATUS_COMPLETED and not err <= sim_p[SP_POSLIM]:
         status = STATUS_POSITION
+    return status
+
+
+@hot
+def sense(plant_key, k, x, plant_p, sensor_p, rng, s_sens, e, y, r, sim_p):
+    """`observe` with the reference r of row k given (the lanes of a group share it): the
+    termination check on the true state x, then the measurement y (noise drawn from `rng`).
+    Returns the status (STATUS_COMPLETED to go on)."""
+    c = plant_config(plant_key, x, plant_p)
+    status = terminate(c, r, sim_p)
     if status != STATUS_COMPLETED:
         return status
     draw_sample(rng, sensor_p, e)
@@ -238,8 +247,6 @@ def apply(plant_key, output, k, x, u, cmd, wind, plant_p, r, y, internals, sim_p
     if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
             and math.isfinite(u[3])):
         return STATUS_NONFINITE_INPUT
-    Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
-    t = k * Tc
     c = plant_config(plant_key, x, plant_p)
     n_int = int(sim_p[SP_NINT])
     if record:
@@ -254,57 +261,77 @@ def apply(plant_key, output, k, x, u, cmd, wind, plant_p, r, y, internals, sim_p
         for i in range(n_int):
             out_int[k, i] = internals[i]
         plant_extras(plant_key, x, cmd, wind, plant_p, out_extra, k)
+    uu = (u[0], u[1], u[2], u[3])
+    gr_index = int(sim_p[SP_GR])
+    g_hat = internals[gr_index] if gr_index >= 0 else 0.0
+    update_metrics(m, single(), k, c, r, plant_realised(plant_key, u, cmd, plant_p), f_max,
+                   saturated, plant_ground(plant_key, c[2], plant_p) - g_hat, sim_p)
+    for i in range(12):
+        final_x[i] = c[i]
+    for i in range(4):
+        final_u[i] = uu[i]
+    for i in range(n_int):
+        final_int[i] = internals[i]
+    return STATUS_COMPLETED
+
+
+@hot
+def update_metrics(m, row, k, c, r, ur, f_max, saturated, gr_err, sim_p):
+    """The online metrics (`row` of m: `quadctl._jit.single` or a lane's `column`) after row k:
+    true configuration c, reference r, the input the vehicle receives ur (the plant's
+    `realised`), the largest rotor force the chain asked for f_max and whether it clipped,
+    gr_err = g_r(z) - g_r_hat (read only if the controller estimates g_r). Each metric is
+    computed from its old value and stored back (a select, not a branch: the lane loop runs
+    this for every lane)."""
+    Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
+    t = k * Tc
     ex = c[0] - r[0]
     ey = c[1] - r[1]
     ez = c[2] - r[2]
     err = math.sqrt(ex * ex + ey * ey + ez * ez)
-    m[M_SSE_X] += ex * ex
-    m[M_SSE_Y] += ey * ey
-    m[M_SSE_Z] += ez * ez
-    m[M_ROWS] += 1.0
-    if c[2] < m[M_MIN_Z]:
-        m[M_MIN_Z] = c[2]
-    if t >= sim_p[SP_TILT] - 1e-9 * Tc:
-        tilt = max(abs(c[3]), abs(c[4]))
-        if tilt > m[M_MAX_TILT_5]:
-            m[M_MAX_TILT_5] = tilt
+    put(m, row, M_SSE_X, get(m, row, M_SSE_X) + ex * ex)
+    put(m, row, M_SSE_Y, get(m, row, M_SSE_Y) + ey * ey)
+    put(m, row, M_SSE_Z, get(m, row, M_SSE_Z) + ez * ez)
+    put(m, row, M_ROWS, get(m, row, M_ROWS) + 1.0)
+    min_z = get(m, row, M_MIN_Z)
+    put(m, row, M_MIN_Z, c[2] if c[2] < min_z else min_z)
+    tilt = max(abs(c[3]), abs(c[4]))
+    max_tilt = get(m, row, M_MAX_TILT_5)
+    put(m, row, M_MAX_TILT_5, tilt if (t >= sim_p[SP_TILT] - 1e-9 * Tc and tilt > max_tilt)
+        else max_tilt)
     # Input metrics on what the vehicle receives (the command when the model is exact).
-    ur = plant_realised(plant_key, u, cmd, plant_p)
     g = sim_p[SP_G]
-    m[M_SS_U1G] += (ur[0] - g) * (ur[0] - g)
-    if k > 0:
-        m[M_TV_U2] += abs(ur[1] - m[M_U2_PREV])
-        m[M_TV_U3] += abs(ur[2] - m[M_U3_PREV])
-    m[M_U2_PREV] = ur[1]
-    m[M_U3_PREV] = ur[2]
-    if f_max > m[M_MAX_F]:
-        m[M_MAX_F] = f_max
-    if saturated:
-        m[M_SAT] += 1.0
-    if m[M_T_ENTER] < 0.0 and c[2] <= sim_p[SP_Z0]:
-        m[M_T_ENTER] = t
-    gr_index = int(sim_p[SP_GR])
-    if gr_index >= 0:
-        gr_err = abs(plant_ground(plant_key, c[2], plant_p) - internals[gr_index])
-        tail = sim_p[SP_TAIL]
-        if t >= sim_p[SP_NCTRL] * Tc - tail - 1e-9 * Tc:
-            m[M_GR_ERR] += gr_err
-            m[M_GR_N] += 1.0
-        if m[M_T_ENTER] >= 0.0 and t < m[M_T_ENTER] + tail - 1e-9 * Tc:
-            m[M_GR_ERR_EARLY] += gr_err
-            m[M_GR_N_EARLY] += 1.0
-    if err > m[M_MAX_ERR]:
-        m[M_MAX_ERR] = err
-    m[M_FINAL_ERR] = err
-    m[M_FINAL_Z] = c[2]
-    m[M_T_END] = t
-    for i in range(12):
-        final_x[i] = c[i]
-    for i in range(4):
-        final_u[i] = u[i]
-    for i in range(n_int):
-        final_int[i] = internals[i]
-    return STATUS_COMPLETED
+    put(m, row, M_SS_U1G, get(m, row, M_SS_U1G) + (ur[0] - g) * (ur[0] - g))
+    tv2 = get(m, row, M_TV_U2)
+    tv3 = get(m, row, M_TV_U3)
+    put(m, row, M_TV_U2, tv2 + abs(ur[1] - get(m, row, M_U2_PREV)) if k > 0 else tv2)
+    put(m, row, M_TV_U3, tv3 + abs(ur[2] - get(m, row, M_U3_PREV)) if k > 0 else tv3)
+    put(m, row, M_U2_PREV, ur[1])
+    put(m, row, M_U3_PREV, ur[2])
+    max_f = get(m, row, M_MAX_F)
+    put(m, row, M_MAX_F, f_max if f_max > max_f else max_f)
+    put(m, row, M_SAT, get(m, row, M_SAT) + 1.0 if saturated else get(m, row, M_SAT))
+    t_enter = get(m, row, M_T_ENTER)
+    if t_enter < 0.0 and c[2] <= sim_p[SP_Z0]:
+        t_enter = t
+    put(m, row, M_T_ENTER, t_enter)
+    # g_r's estimation error over the last `tail` seconds and over the first below z0.
+    has_gr = sim_p[SP_GR] >= 0.0
+    gr = abs(gr_err)
+    tail = sim_p[SP_TAIL]
+    late = has_gr and t >= sim_p[SP_NCTRL] * Tc - tail - 1e-9 * Tc
+    early = has_gr and t_enter >= 0.0 and t < t_enter + tail - 1e-9 * Tc
+    put(m, row, M_GR_ERR, get(m, row, M_GR_ERR) + gr if late else get(m, row, M_GR_ERR))
+    put(m, row, M_GR_N, get(m, row, M_GR_N) + 1.0 if late else get(m, row, M_GR_N))
+    put(m, row, M_GR_ERR_EARLY,
+        get(m, row, M_GR_ERR_EARLY) + gr if early else get(m, row, M_GR_ERR_EARLY))
+    put(m, row, M_GR_N_EARLY,
+        get(m, row, M_GR_N_EARLY) + 1.0 if early else get(m, row, M_GR_N_EARLY))
+    max_err = get(m, row, M_MAX_ERR)
+    put(m, row, M_MAX_ERR, err if err > max_err else max_err)
+    put(m, row, M_FINAL_ERR, err)
+    put(m, row, M_FINAL_Z, c[2])
+    put(m, row, M_T_END, t)
 
 
 @hot

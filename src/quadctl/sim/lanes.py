@@ -24,20 +24,28 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from quadctl._jit import ERROR_MODEL, LANES, borrow, hot
+from quadctl._jit import ERROR_MODEL, LANES, borrow, column, fixed_tuple, flat, hot, put
+from quadctl._jit import lane as at
 
 from quadctl.control.interface import N_Y
 from quadctl.control.registry import controller_for_key
-from quadctl.plant.interface import plant_advance, plant_advance_lanes, plant_state
+from quadctl.plant.interface import (
+    plant_actuate_lanes, plant_advance, plant_advance_lanes, plant_config_lane, plant_ground,
+    plant_realised, plant_state,
+)
 from quadctl.reference.smoothstep import N_REF, reference_at
-from quadctl.sensors.estimation import N_SENSOR_STATE
+from quadctl.sensors.estimation import (
+    N_SENSOR_PARAMS, N_SENSOR_STATE, SP_NOISY, SP_SIGMA, complete_measurement, measure_row,
+    sensor_init_row,
+)
+from quadctl.sensors.lanerng import normals_block
 from quadctl.sim.kernel import (
-    M_T_END, N_METRICS, SP_DELAY, SP_DT, SP_NCTRL, SP_NINT, SP_NSUB, SP_WIND, STATUS_COMPLETED,
-    apply, controller_output, controller_step, delay_command, delay_init, draw_wind,
-    metrics_init, sense,
+    M_T_END, N_METRICS, N_SIM_PARAMS, SP_DELAY, SP_DT, SP_FULL, SP_GR, SP_NCTRL, SP_NINT,
+    SP_NSUB, SP_WIND, STATUS_COMPLETED, STATUS_NONFINITE_INPUT, controller_output,
+    controller_step, delay_command, delay_init, draw_wind, metrics_init, terminate,
+    update_metrics,
 )
 from quadctl.wind.models import N_WIND_STATE, wind_init
-
 
 
 def controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
@@ -68,14 +76,16 @@ def _ol_controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
-def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rngs, wind_rngs,
+def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wind_rngs,
               wind_p, ctrl_key, ctrl_p, ctrl_s0, n_work, sim_p, n, status, rows, metrics,
               final_x, final_u, final_int):
     """Simulate the first `n` lanes of a group of one scenario, recording metrics only.
 
-    The arguments are those of `quadctl.sim.kernel.run_mission` for one run, except: `rngs`,
-    `wind_rngs` are tuples of `LANES` Generators (lane l's measurement-noise and wind streams;
-    lanes n.. are padding and never drawn from), `ctrl_s0` is the controller's initial state
+    The arguments are those of `quadctl.sim.kernel.run_mission` for one run, except: `pcg` is
+    the (4, LANES) state array of the lanes' measurement-noise Generators
+    (`quadctl.sensors.lanerng.pcg_lanes`; advanced in place, to be put back with
+    `pcg_restore`), `wind_rngs` a tuple of `LANES` Generators (lane l's wind stream; lanes n..
+    are padding and never drawn from), `ctrl_s0` is the controller's initial state
     (every lane starts from a copy), and the results of lane l go to status[l], rows[l],
     metrics[l] (N_METRICS), final_x[l], final_u[l], final_int[l]. The GIL is released.
     """
@@ -89,53 +99,93 @@ def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
         for i in range(ctrl_s0.size):
             CS[i, lane] = ctrl_s0[i]
     n_int = max(int(sim_p[SP_NINT]), 1)
-    # Per-lane accumulators of the group's own (rows of a caller's array written at every
-    # step by different threads would share cache lines), copied out at the end.
-    m = np.zeros((n, N_METRICS))
-    fx = final_x[:n].copy()
-    fu = final_u[:n].copy()
-    fi = final_int[:n].copy()
+    # The group's metrics and final rows, structure of arrays like the rest (a lane's column is
+    # written by the vectorised metrics loop), copied out to the caller's rows at the end.
+    M = np.zeros((N_METRICS, LANES))
+    FX = np.zeros((12, LANES))
+    FU = np.zeros((4, LANES))
+    FI = np.zeros((n_int, LANES))
+    FX[:, :n] = final_x[:n].T
+    FU[:, :n] = final_u[:n].T
+    FI[:final_int.shape[1], :n] = final_int[:n].T
     st = np.zeros(n, dtype=np.int64)
     rw = np.zeros(n, dtype=np.int64)
-    empty = np.zeros((0, 0))
     _lanes(plant_key, X, np.zeros((n_state, LANES)), plant_p, waypoints, knots, psi_d, sensor_p,
-           rngs, wind_rngs, wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, m, fx, fu, fi,
+           pcg, wind_rngs, wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, M, FX, FU, FI,
            np.zeros((4, LANES)), np.zeros((3, LANES)), np.zeros(N_REF), np.zeros((N_Y, LANES)),
            np.zeros((N_SENSOR_STATE, LANES)), np.zeros((4, LANES)), np.zeros((6, LANES)),
            np.zeros((n_int, LANES)), np.zeros((max(n_work, 1), LANES)),
-           np.zeros((N_WIND_STATE, LANES)), np.ones(n, dtype=np.bool_), empty,
+           np.zeros((N_WIND_STATE, LANES)), np.ones(LANES, dtype=np.bool_),
            np.zeros((ctrl_s0.size, LANES)),
-           np.zeros((4 * max(int(sim_p[SP_DELAY]), 1), LANES)))
+           np.zeros((4 * max(int(sim_p[SP_DELAY]), 1), LANES)), np.zeros((N_F, LANES)))
     status[:n] = st
     rows[:n] = rw
-    metrics[:n] = m
-    final_x[:n] = fx
-    final_u[:n] = fu
-    final_int[:n] = fi
+    metrics[:n] = M[:, :n].T
+    final_x[:n] = FX[:, :n].T
+    final_u[:n] = FU[:, :n].T
+    final_int[:n] = FI[:final_int.shape[1], :n].T
+
+
+# Rows of the per-lane values of a step (F, LANES columns).
+F_STATUS = 0
+F_KEEP = 1
+F_BAD = 2
+F_FINITE = 3
+F_FMAX = 4
+F_SAT = 5
+N_F = 6
 
 
 @hot
-def _end(lane, status, t, st, m, active):
+def _put_final(fxs, fus, row, c, u):
+    """The final row of a lane (its `row` in the flat views of FX, FU): configuration c (12)
+    and input u (4), entry by entry (a tuple indexed in a loop would be a `switch`)."""
+    put(fxs, row, 0, c[0])
+    put(fxs, row, 1, c[1])
+    put(fxs, row, 2, c[2])
+    put(fxs, row, 3, c[3])
+    put(fxs, row, 4, c[4])
+    put(fxs, row, 5, c[5])
+    put(fxs, row, 6, c[6])
+    put(fxs, row, 7, c[7])
+    put(fxs, row, 8, c[8])
+    put(fxs, row, 9, c[9])
+    put(fxs, row, 10, c[10])
+    put(fxs, row, 11, c[11])
+    put(fus, row, 0, u[0])
+    put(fus, row, 1, u[1])
+    put(fus, row, 2, u[2])
+    put(fus, row, 3, u[3])
+
+
+@hot
+def _end(lane, status, t, st, M, active):
     """Lane `lane` ends at time t with `status` (as `kernel.run_mission` ends a run); returns 1."""
     st[lane] = status
-    m[lane, M_T_END] = t
+    M[M_T_END, lane] = t
     active[lane] = False
     return 1
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
-def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, wind_rngs,
-           wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, m, fx, fu, fi, CMD, WIND, r, Y, S,
-           U, E, INT, W, WS, active, empty, CS0, Q):
+def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wind_rngs,
+           wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, M, FX, FU, FI, CMD, WIND, r, Y, S,
+           U, E, INT, W, WS, active, CS0, Q, F):
     """The lock-step loop of `run_lanes`, with its scratch arrays passed in by it and borrowed
     (`quadctl._jit.borrow`): structure of arrays, column l of X, XN (state), CMD (the plant's
     command), WIND, Y (measurement), S (sensor state), U (controller output), E (noise), INT,
-    W, WS, CS (controller internals, work and state, wind state) for lane l, each with LANES
-    columns (CS0: the controller states before the step; Q: the queues of a computation
-    delay); row l of m, fx, fu, fi (metrics, final row) and entry l of st, rw, active."""
+    W, WS, CS (controller internals, work and state, wind state), M (metrics), FX, FU, FI (the
+    final row) for lane l, each with LANES columns (CS0: the controller states before the step;
+    Q: the queues of a computation delay; F: per-lane flags of the step); entry l of st, rw,
+    active (whether lane l still runs).
+
+    Every stage that is a few operations per lane is one loop over all the lanes, written on
+    the flat views (`quadctl._jit.lane`) and on rows (`quadctl._jit.column`) of the same
+    kernels the single run calls, so that LLVM vectorises it; a lane that has ended is computed
+    with the others but keeps nothing (its row's `keep` is off)."""
     X = borrow(X)
     XN = borrow(XN)
-    rngs = borrow(rngs)
+    pcg = borrow(pcg)
     wind_rngs = borrow(wind_rngs)
     plant_p = borrow(plant_p)
     waypoints = borrow(waypoints)
@@ -147,10 +197,10 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
     sim_p = borrow(sim_p)
     st = borrow(st)
     rw = borrow(rw)
-    m = borrow(m)
-    fx = borrow(fx)
-    fu = borrow(fu)
-    fi = borrow(fi)
+    M = borrow(M)
+    FX = borrow(FX)
+    FU = borrow(FU)
+    FI = borrow(FI)
     CMD = borrow(CMD)
     WIND = borrow(WIND)
     r = borrow(r)
@@ -162,9 +212,29 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
     W = borrow(W)
     WS = borrow(WS)
     active = borrow(active)
-    empty = borrow(empty)
     CS0 = borrow(CS0)
     Q = borrow(Q)
+    F = borrow(F)
+    xs = flat(X)
+    xn = flat(XN)
+    ys = flat(Y)
+    ss = flat(S)
+    es = flat(E)
+    us = flat(U)
+    cs = flat(CMD)
+    its = flat(INT)
+    css = flat(CS)
+    cs0 = flat(CS0)
+    ms = flat(M)
+    fxs = flat(FX)
+    fus = flat(FU)
+    fis = flat(FI)
+    # Per-lane values of a step, rows of F (read through its flat view fs, like the others):
+    # the step's status, the lane keeps its row, the lane has a non-finite result, its new state
+    # is finite, the largest rotor force and whether a limit clipped.
+    fs = flat(F)
+    for lane in range(n, LANES):
+        active[lane] = False
     n_cs = CS.shape[0]
     n_delay = int(sim_p[SP_DELAY])
     output = controller_output(ctrl_key)
@@ -173,8 +243,16 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
     Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
     n_ctrl = int(sim_p[SP_NCTRL])
     n_state = X.shape[0]
+    n_int = int(sim_p[SP_NINT])
+    gr_row = max(int(sim_p[SP_GR]), 0)
+    has_gr = sim_p[SP_GR] >= 0.0
+    noisy = sensor_p[SP_NOISY] != 0.0
+    # The settings as tuples: values the lane loops read are then known not to change inside
+    # them (an array could alias the arrays the loops write), which lets LLVM vectorise them.
+    sim_t = fixed_tuple(sim_p, N_SIM_PARAMS)
+    sensor_t = fixed_tuple(sensor_p, N_SENSOR_PARAMS)
     for lane in range(n):
-        metrics_init(m[lane])
+        metrics_init(M[:, lane])
         if sim_p[SP_WIND] != 0.0:
             wind_init(wind_rngs[lane], wind_p, WS[:, lane])
         if n_delay != 0:
@@ -183,70 +261,117 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, rngs, w
     for k in range(n_ctrl + 1):
         t = k * Tc
         reference_at(t, waypoints, knots, psi_d, r)
-        # The reference is shared; then each lane's termination check and measurement.
+        # The termination check (in lanes), the noise of the lanes that go on (each from its own
+        # stream), the measurement (in lanes).
+        for i in range(n):
+            fs[at(F_STATUS, i)] = terminate(plant_config_lane(plant_key, X, xs, i, plant_p), r,
+                                            sim_t)
         for lane in range(n):
-            if not active[lane]:
-                continue
-            status = sense(plant_key, k, plant_state(plant_key, X[:, lane]), plant_p,
-                           sensor_p, rngs[lane], S[:, lane], E[:, lane], Y[:, lane], r, sim_p)
-            if status != STATUS_COMPLETED:
-                n_active -= _end(lane, status, t, st, m, active)
+            status = int(fs[at(F_STATUS, lane)])
+            if active[lane] and status != STATUS_COMPLETED:
+                n_active -= _end(lane, status, t, st, M, active)
+        if noisy:
+            # Six normals per running lane, each lane's from its own stream (in lanes: the
+            # bits of `draw_sample`'s rng.standard_normal()), times the channels' deviations.
+            normals_block(pcg, active, E, 6, n)
+            for j in range(6):
+                sigma = sensor_t[SP_SIGMA + j]
+                for i in range(n):
+                    es[at(j, i)] = es[at(j, i)] * sigma if active[i] else es[at(j, i)]
+        first = k == 0
+        if first:
+            for i in range(n):
+                sensor_init_row(plant_config_lane(plant_key, X, xs, i, plant_p), ss,
+                                column(i, True))
+        for i in range(n):
+            measure_row(plant_config_lane(plant_key, X, xs, i, plant_p),
+                        (es[at(0, i)], es[at(1, i)], es[at(2, i)], es[at(3, i)],
+                         es[at(4, i)], es[at(5, i)]),
+                        sensor_t, ss, ys, column(i, True), first)
+        if sim_p[SP_FULL] != 0.0:
+            for lane in range(n):
+                if active[lane]:
+                    complete_measurement(Y[:, lane])
         # The controller: in lanes if it has a lane step (a lane it cannot compute comes out
         # non-finite and takes the scalar step), else lane by lane.
-        for i in range(n_cs):
-            for lane in range(n):
-                CS0[i, lane] = CS[i, lane]
+        for j in range(n_cs):
+            for i in range(n):
+                cs0[at(j, i)] = css[at(j, i)]
         in_lanes = controller_step_lanes(ctrl_key, ctrl_p, CS, t, Y, r, U, INT, W, n)
+        if in_lanes:
+            for i in range(n):
+                ok = (math.isfinite(us[at(0, i)]) and math.isfinite(us[at(1, i)])
+                      and math.isfinite(us[at(2, i)]) and math.isfinite(us[at(3, i)]))
+                fs[at(F_BAD, i)] = 0.0 if ok else 1.0
         for lane in range(n):
-            if not active[lane]:
+            if not active[lane] or (in_lanes and fs[at(F_BAD, lane)] == 0.0):
                 continue
             if in_lanes:
-                if (math.isfinite(U[0, lane]) and math.isfinite(U[1, lane])
-                        and math.isfinite(U[2, lane]) and math.isfinite(U[3, lane])):
-                    continue
-                for i in range(n_cs):
-                    CS[i, lane] = CS0[i, lane]
+                for j in range(n_cs):
+                    CS[j, lane] = CS0[j, lane]
             controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r, U[:, lane],
                             INT[:, lane], W[:, lane])
-        # The computation delay, the wind, the actuator chain, the metrics.
+        # The computation delay and the wind (lane by lane, if any), the actuator chain, the
+        # metrics and the final row (in lanes).
+        if n_delay != 0:
+            for lane in range(n):
+                if active[lane]:
+                    delay_command(k, U[:, lane], Q[:, lane], n_delay)
+        if sim_p[SP_WIND] != 0.0:
+            for lane in range(n):
+                if active[lane]:
+                    wind = draw_wind(k, wind_rngs[lane], wind_p, WS[:, lane], sim_p)
+                    WIND[0, lane] = wind[0]
+                    WIND[1, lane] = wind[1]
+                    WIND[2, lane] = wind[2]
+        plant_actuate_lanes(plant_key, output, X, U, CMD, plant_p, F[F_FMAX], F[F_SAT], active,
+                            n)
+        for i in range(n):
+            u = (us[at(0, i)], us[at(1, i)], us[at(2, i)], us[at(3, i)])
+            ok = (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
+                  and math.isfinite(u[3]))
+            go = active[i] and ok
+            fs[at(F_KEEP, i)] = 1.0 if go else 0.0
+            fs[at(F_BAD, i)] = 1.0 if active[i] and not ok else 0.0
+            c = plant_config_lane(plant_key, X, xs, i, plant_p)
+            g_hat = its[at(gr_row, i)] if has_gr else 0.0
+            update_metrics(ms, column(i, go), k, c, r,
+                           plant_realised(plant_key, u, (cs[at(0, i)], cs[at(1, i)],
+                                                         cs[at(2, i)], cs[at(3, i)]), plant_p),
+                           fs[at(F_FMAX, i)], fs[at(F_SAT, i)] != 0.0,
+                           plant_ground(plant_key, c[2], plant_p) - g_hat, sim_t)
+            _put_final(fxs, fus, column(i, go), c, u)
+        for j in range(n_int):
+            for i in range(n):
+                put(fis, column(i, fs[at(F_KEEP, i)] != 0.0), j, its[at(j, i)])
         for lane in range(n):
-            if not active[lane]:
-                continue
-            if n_delay != 0:
-                delay_command(k, U[:, lane], Q[:, lane], n_delay)
-            wind = draw_wind(k, wind_rngs[lane], wind_p, WS[:, lane], sim_p)
-            status = apply(plant_key, output, k, plant_state(plant_key, X[:, lane]), U[:, lane],
-                           CMD[:, lane], wind, plant_p, r, Y[:, lane], INT[:, lane], sim_p,
-                           False, empty, empty, empty, empty, empty, empty, m[lane], fx[lane],
-                           fu[lane], fi[lane])
-            WIND[0, lane] = wind[0]
-            WIND[1, lane] = wind[1]
-            WIND[2, lane] = wind[2]
-            if status != STATUS_COMPLETED:
-                n_active -= _end(lane, status, t, st, m, active)
-            else:
+            if fs[at(F_BAD, lane)] != 0.0:
+                n_active -= _end(lane, STATUS_NONFINITE_INPUT, t, st, M, active)
+            elif active[lane]:
                 rw[lane] = k + 1
         if n_active == 0 or k == n_ctrl:
             break
         for j in range(n_sub):
             tj = t + j * dt
             plant_advance_lanes(plant_key, tj, X, XN, CMD, WIND, plant_p, dt, n)
+            # The new states of the running lanes are kept where they are finite; the others
+            # are recomputed by the scalar step, as `kernel.run_mission` takes it (the lane
+            # loop's formula does not apply there, or the run diverges).
+            for i in range(n):
+                fs[at(F_FINITE, i)] = 1.0 if active[i] else 0.0
+            for m in range(n_state):
+                for i in range(n):
+                    ok = math.isfinite(xn[at(m, i)])
+                    fs[at(F_FINITE, i)] = fs[at(F_FINITE, i)] if ok else 0.0
+            for m in range(n_state):
+                for i in range(n):
+                    ok = fs[at(F_FINITE, i)] != 0.0
+                    xs[at(m, i)] = xn[at(m, i)] if ok else xs[at(m, i)]
             for lane in range(n):
-                if not active[lane]:
-                    continue
-                finite = True
-                for i in range(n_state):
-                    if not math.isfinite(XN[i, lane]):
-                        finite = False
-                if finite:
-                    for i in range(n_state):
-                        X[i, lane] = XN[i, lane]
-                else:
-                    # The lane loop's formula does not apply (or the run diverges): the scalar
-                    # step, as `kernel.run_mission` takes it.
-                    xs = plant_advance(plant_key, tj, plant_state(plant_key, X[:, lane]),
-                                       CMD[:, lane],
-                                       (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
-                                       plant_p, dt)
-                    for i in range(n_state):
-                        X[i, lane] = xs[i]
+                if active[lane] and fs[at(F_FINITE, lane)] == 0.0:
+                    x = plant_advance(plant_key, tj, plant_state(plant_key, X[:, lane]),
+                                      CMD[:, lane],
+                                      (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
+                                      plant_p, dt)
+                    for m in range(n_state):
+                        X[m, lane] = x[m]

@@ -46,6 +46,7 @@ from typing import Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from quadctl._jit import flat
 from quadctl._jit import lane as at
 from quadctl.control.interface import (
     R_ACC, R_DPSI, R_JERK, R_POS, R_PSI, R_VEL, Y_EULER, Y_EULER_RATES, Y_OMEGA, Y_POS, Y_R,
@@ -340,10 +341,10 @@ def geometric_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     rt = _r_tuple(r)
     cps = math.cos(rt[R_PSI])
     sps = math.sin(rt[R_PSI])
-    ys = Y.reshape(-1)
-    us = U.reshape(-1)
-    it = INT.reshape(-1)
-    ws = W.reshape(-1)
+    ys = flat(Y)
+    us = flat(U)
+    it = flat(INT)
+    ws = flat(W)
     for i in range(n):
         sph, cph, sth, cth = euler_trig(ys[at(Y_EULER, i)], ys[at(Y_EULER + 1, i)])
         ws[at(0, i)] = sph
@@ -373,9 +374,9 @@ def geometric_wrench_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     rt = _r_tuple(r)
     cps = math.cos(rt[R_PSI])
     sps = math.sin(rt[R_PSI])
-    ys = Y.reshape(-1)
-    us = U.reshape(-1)
-    it = INT.reshape(-1)
+    ys = flat(Y)
+    us = flat(U)
+    it = flat(INT)
     for i in range(n):
         uu, iv = geometric_wrench_law(cp, _y_lane(ys, i), rt, cps, sps)
         _put_lane(us, it, i, uu, iv)

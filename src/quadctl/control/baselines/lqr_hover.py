@@ -42,6 +42,7 @@ import numpy as np
 from pydantic import Field
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
+from quadctl._jit import flat
 from quadctl._jit import lane as at
 from quadctl.control.interface import (
     R_ACC, R_DDPSI, R_DPSI, R_JERK, R_POS, R_PSI, R_SNAP, R_VEL, Y_EULER, Y_EULER_RATES, Y_POS,
@@ -212,9 +213,9 @@ def lqr_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     rt = _ref_tuple(r)
     c = math.cos(rt[R_PSI])
     s = math.sin(rt[R_PSI])
-    ys = Y.reshape(-1)
-    us = U.reshape(-1)
-    it = INT.reshape(-1)
+    ys = flat(Y)
+    us = flat(U)
+    it = flat(INT)
     for i in range(n):
         yt = (ys[at(0, i)], ys[at(1, i)], ys[at(2, i)], ys[at(3, i)],
               ys[at(4, i)], ys[at(5, i)], ys[at(6, i)], ys[at(7, i)],

@@ -354,19 +354,16 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
         for j in range(n_sub):
             tj = t + j * dt
             plant_advance_lanes(plant_key, tj, X, XN, CMD, WIND, plant_p, dt, n)
-            # The new states of the running lanes are kept where they are finite; the others
-            # are recomputed by the scalar step, as `kernel.run_mission` takes it (the lane
-            # loop's formula does not apply there, or the run diverges).
+            # A running lane whose new state is not finite is recomputed by the scalar step, as
+            # `kernel.run_mission` takes it (the lane loop's formula does not apply there, or
+            # the run diverges); then the new states become the states (the arrays swap; a
+            # lane that has ended goes on being computed, and nothing reads it).
             for i in range(n):
-                fs[at(F_FINITE, i)] = 1.0 if active[i] else 0.0
+                fs[at(F_FINITE, i)] = 1.0
             for m in range(n_state):
                 for i in range(n):
                     ok = math.isfinite(xn[at(m, i)])
                     fs[at(F_FINITE, i)] = fs[at(F_FINITE, i)] if ok else 0.0
-            for m in range(n_state):
-                for i in range(n):
-                    ok = fs[at(F_FINITE, i)] != 0.0
-                    xs[at(m, i)] = xn[at(m, i)] if ok else xs[at(m, i)]
             for lane in range(n):
                 if active[lane] and fs[at(F_FINITE, lane)] == 0.0:
                     x = plant_advance(plant_key, tj, plant_state(plant_key, X[:, lane]),
@@ -374,4 +371,6 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
                                       (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
                                       plant_p, dt)
                     for m in range(n_state):
-                        X[m, lane] = x[m]
+                        XN[m, lane] = x[m]
+            X, XN = XN, X
+            xs, xn = xn, xs

@@ -438,7 +438,28 @@ def test_an_unchanged_figure_is_copied_from_the_reuse_directory(fl, asmc, tmp_pa
     assert render.result_digest(other) != render.result_digest(fl)
 
 
-def test_a_painter_process_runs_the_call_it_is_sent_and_raises_its_error():
+def _in_a_fresh_process(request) -> bool:
+    """Forking needs a process with one thread; one that has others (Dask's offload thread,
+    which test_dask leaves for the life of the process) runs the figures one after the other
+    instead, by design. Then the test is run again in a new interpreter, and passes or fails
+    there; returns whether it was."""
+    import os
+    import subprocess
+    import sys
+    import threading
+
+    if threading.active_count() == 1:
+        return False
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                        f"{__file__}::{request.node.name}"], capture_output=True, text=True,
+                       env=dict(os.environ), timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+    return True
+
+
+def test_a_painter_process_runs_the_call_it_is_sent_and_raises_its_error(request):
+    if _in_a_fresh_process(request):
+        return
     from quadctl.plotting.render import Painter
 
     with Painter.start(("quadctl.plotting.figures",)) as p:
@@ -466,8 +487,10 @@ def _die_at_3(x):
     return x
 
 
-def test_fork_map_keeps_order_and_leaves_no_worker_behind():
+def test_fork_map_keeps_order_and_leaves_no_worker_behind(request):
     """In order; a worker killed is an error, not a hang; Ctrl-C stops every worker."""
+    if _in_a_fresh_process(request):
+        return
     import multiprocessing
     import signal
     import threading
@@ -475,7 +498,8 @@ def test_fork_map_keeps_order_and_leaves_no_worker_behind():
     from quadctl.plotting import render
     from quadctl.plotting.render import fork_map
 
-    assert threading.active_count() == 1, "a thread runs: fork_map would not fork"
+    assert threading.active_count() == 1, (
+        f"a thread runs: fork_map would not fork ({[t.name for t in threading.enumerate()]})")
     forked = []
     real = render._forked
 

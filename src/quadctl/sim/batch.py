@@ -36,6 +36,7 @@ from quadctl import _jit  # noqa: F401  (sets the source-keyed numba cache befor
 from quadctl.sim import kernel
 from quadctl._jit import LANES
 from quadctl.sim.kernel import N_METRICS, REASONS
+from quadctl.sensors.estimation import SP_NOISY
 from quadctl.sensors.lanerng import pcg_lanes
 from quadctl.sim.lanes import run_lanes
 
@@ -252,15 +253,32 @@ def run_group(ki, seeds, *, status, rows, metrics, final_x, final_u, final_int):
     if not 1 <= n <= LANES:
         raise ValueError(f"a lane group holds 1 to {LANES} runs, not {n}")
     # The noise: each run's own default_rng(seed), drawn in the lanes from its PCG64 state
-    # (`quadctl.sensors.lanerng`: the same bits as the Generator's own draws).
-    pcg = pcg_lanes([np.random.default_rng(int(s)) for s in seeds])
-    winds = [wind_generator(int(s)) for s in seeds]
-    # The tuple has LANES entries (its length is part of the compiled type): the padding
-    # lanes are never run, so they may share the first run's generator.
-    winds += [winds[0]] * (LANES - n)
+    # (`quadctl.sensors.lanerng`: the same bits as the Generator's own draws). A scenario
+    # without noise or wind draws nothing: its lanes get placeholders, made once (a group of
+    # short missions would otherwise spend a fifth of its time making generators).
+    noisy = ki.sensor_p[SP_NOISY] != 0.0
+    pcg = (pcg_lanes([np.random.default_rng(int(s)) for s in seeds]) if noisy
+           else np.zeros((4, LANES), dtype=np.uint64))
+    if ki.sim_p[kernel.SP_WIND] != 0.0:
+        winds = [wind_generator(int(s)) for s in seeds]
+        # The tuple has LANES entries (its length is part of the compiled type): the padding
+        # lanes are never run, so they may share the first run's generator.
+        winds = tuple(winds + [winds[0]] * (LANES - n))
+    else:
+        winds = _no_wind()
     run_lanes(ki.plant_key, ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p,
-              pcg, tuple(winds), ki.wind_p, ki.ctrl_key, ki.ctrl_p, ki.ctrl_s0,
+              pcg, winds, ki.wind_p, ki.ctrl_key, ki.ctrl_p, ki.ctrl_s0,
               ki.n_work, ki.sim_p, n, status, rows, metrics, final_x, final_u, final_int)
+
+
+_NO_WIND: list = []
+
+
+def _no_wind() -> tuple:
+    """LANES placeholder wind generators, never drawn from (a scenario without wind)."""
+    if not _NO_WIND:
+        _NO_WIND.append((np.random.default_rng(0),) * LANES)
+    return _NO_WIND[0]
 
 
 def _inputs(scenarios):

@@ -93,7 +93,8 @@ def _by_lane(stage, plant_key, ctrl_key, X, plant_p, sensor_p, rngs, sim_p, ctrl
 def _in_lanes(stage, plant_key, ctrl_key, X, XN, plant_p, sensor_p, pcg, sim_p, ctrl_p, CS, Y,
               S, E, U, INT, W, CMD, WIND, M, FX, FU, F, active, r, reps, n):
     """Stage `stage` as the lane loop takes it: 1 termination check, 2 noise, 3 sensor filter,
-    4 controller, 5 actuator chain, 6 metrics and final row, 7 plant, 8 plant's result check."""
+    4 controller, 5 actuator chain, 6 metrics and final row, 7 plant, 8 the check of the plant's
+    result (the lane loop then swaps the arrays)."""
     X, XN, plant_p, sensor_p, sim_p, ctrl_p = (borrow(X), borrow(XN), borrow(plant_p),
                                                borrow(sensor_p), borrow(sim_p), borrow(ctrl_p))
     CS, Y, S, E, U, INT, W, CMD, WIND = (borrow(CS), borrow(Y), borrow(S), borrow(E), borrow(U),
@@ -147,10 +148,6 @@ def _in_lanes(stage, plant_key, ctrl_key, X, XN, plant_p, sensor_p, pcg, sim_p, 
                 for i in range(n):
                     ok = math.isfinite(xn[at(j, i)])
                     fs[at(3, i)] = fs[at(3, i)] if ok else 0.0
-            for j in range(X.shape[0]):
-                for i in range(n):
-                    ok = fs[at(3, i)] != 0.0
-                    xs[at(j, i)] = xn[at(j, i)] if ok else xs[at(j, i)]
 
 
 def _cpu(fn, repeats):

@@ -146,6 +146,17 @@ def _flat_ir(typingctx, a):
 flat = _flat_py if numba.config.DISABLE_JIT else _flat_ir
 
 
+@hot
+def lane12(flat_view, col):
+    """Rows 0..11 of lane `col` (the paper's 12-state, or the measured one) as a tuple, from the
+    flat view of a lane group's array: constant indices, so that a lane loop reading it
+    vectorises."""
+    a = flat_view
+    return (a[lane(0, col)], a[lane(1, col)], a[lane(2, col)], a[lane(3, col)],
+            a[lane(4, col)], a[lane(5, col)], a[lane(6, col)], a[lane(7, col)],
+            a[lane(8, col)], a[lane(9, col)], a[lane(10, col)], a[lane(11, col)])
+
+
 def _fixed_tuple_py(a, n):
     return tuple(a[:n])
 

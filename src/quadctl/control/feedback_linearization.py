@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import math
 
-from quadctl._jit import flat, hot
+from quadctl._jit import fixed_tuple, flat, hot, lane12
 from quadctl._jit import lane as at
+from quadctl.reference.smoothstep import N_REF
 
 # Controller parameter vector.
 FL_K = 0            # k on e, e', e'', e^(3): cp[0:4]
@@ -225,8 +226,7 @@ def fl_step(cp, cs, t, y, r, u, internals, work):
     vehicle, with libm's sines and cosines of the measured angles. `work` is unused.
     """
     yt = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11])
-    rt = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
-          r[13], r[14], r[15], r[16], r[17])
+    rt = fixed_tuple(r, N_REF)
     uu, it, st = fl_law(cp, (cs[0], cs[1]), yt, rt, fl_trig(y[3], y[4]))
     _store(u, uu)
     _store(internals, it)
@@ -243,8 +243,7 @@ def fl_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     the scalar step's bits) into rows 0-3 of W; the second is `fl_law`, which LLVM vectorises.
     Every lane gets `fl_step`'s bits, so none needs the engine's scalar fall-back (a lane that
     diverges gives the same non-finite u as `fl_step`)."""
-    rt = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
-          r[13], r[14], r[15], r[16], r[17])
+    rt = fixed_tuple(r, N_REF)
     ys = flat(Y)
     ss = flat(CS)
     us = flat(U)
@@ -257,9 +256,7 @@ def fl_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
         ws[at(2, i)] = cth
         ws[at(3, i)] = sth
     for i in range(n):
-        yt = (ys[at(0, i)], ys[at(1, i)], ys[at(2, i)], ys[at(3, i)],
-              ys[at(4, i)], ys[at(5, i)], ys[at(6, i)], ys[at(7, i)],
-              ys[at(8, i)], ys[at(9, i)], ys[at(10, i)], ys[at(11, i)])
+        yt = lane12(ys, i)
         trig = (ws[at(0, i)], ws[at(1, i)], ws[at(2, i)], ws[at(3, i)])
         uu, iv, st = fl_law(cp, (ss[at(0, i)], ss[at(1, i)]), yt, rt, trig)
         us[at(0, i)] = uu[0]

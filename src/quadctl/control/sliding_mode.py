@@ -31,8 +31,9 @@ from __future__ import annotations
 
 
 import numpy as np
-from quadctl._jit import flat, hot
+from quadctl._jit import fixed_tuple, flat, hot, lane12
 from quadctl._jit import lane as at
+from quadctl.reference.smoothstep import N_REF
 from quadctl._vecmath import sincos, sincos_lanes
 from scipy.linalg import expm
 
@@ -201,8 +202,7 @@ def smc_step(cp, cs, t, y, r, u, internals, work):
     """One control step of the (adaptive) sliding mode law (28), (31), (33)-(37): `smc_law` on
     the arrays of one vehicle (`quadctl.control.interface`). `work` is unused."""
     yt = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11])
-    rt = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
-          r[13], r[14], r[15], r[16], r[17])
+    rt = fixed_tuple(r, N_REF)
     st = (cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6])
     c = sincos(y[3])[1] * sincos(y[4])[1]
     uu, it, st = smc_law(cp, st, yt, rt, c)
@@ -260,16 +260,13 @@ def smc_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     CS, Y, U, INT is lane l's; one loop over the lanes that LLVM vectorises. A lane whose
     measured roll or pitch is beyond `quadctl._vecmath.SINCOS_MAX` gets a NaN u1 (the engine
     then takes that lane's step with `smc_step`)."""
-    rt = (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
-          r[13], r[14], r[15], r[16], r[17])
+    rt = fixed_tuple(r, N_REF)
     ys = flat(Y)
     ss = flat(CS)
     us = flat(U)
     it = flat(INT)
     for i in range(n):
-        yt = (ys[at(0, i)], ys[at(1, i)], ys[at(2, i)], ys[at(3, i)],
-              ys[at(4, i)], ys[at(5, i)], ys[at(6, i)], ys[at(7, i)],
-              ys[at(8, i)], ys[at(9, i)], ys[at(10, i)], ys[at(11, i)])
+        yt = lane12(ys, i)
         st = (ss[at(0, i)], ss[at(1, i)], ss[at(2, i)], ss[at(3, i)],
               ss[at(4, i)], ss[at(5, i)], ss[at(6, i)])
         c = sincos_lanes(yt[3])[1] * sincos_lanes(yt[4])[1]

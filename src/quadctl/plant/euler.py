@@ -10,7 +10,7 @@ controller's model (eq. (4) and eqs. (8)-(10)) and then takes the same chain.
 
 from __future__ import annotations
 
-from quadctl._jit import flat, hot
+from quadctl._jit import flat, hot, lane12
 from quadctl._jit import lane as at
 from quadctl.plant.interface import register_plant
 from quadctl.plant.model import (
@@ -155,9 +155,7 @@ def euler_actuate_lanes(U, CMD, p, FM, SAT, active, n):
 @hot
 def euler_config_lanes(xs, i, p):
     """`euler_config` of lane i, read from the flat view xs of the lane group's states."""
-    return (xs[at(0, i)], xs[at(1, i)], xs[at(2, i)], xs[at(3, i)], xs[at(4, i)], xs[at(5, i)],
-            xs[at(6, i)], xs[at(7, i)], xs[at(8, i)], xs[at(9, i)], xs[at(10, i)],
-            xs[at(11, i)])
+    return lane12(xs, i)
 
 
 @hot
@@ -206,9 +204,7 @@ def euler_advance_lanes(t, X, XN, CMD, WIND, p, h, n):
     xn = flat(XN)
     cs = flat(CMD)
     for i in range(n):
-        x = (xs[at(0, i)], xs[at(1, i)], xs[at(2, i)], xs[at(3, i)],
-             xs[at(4, i)], xs[at(5, i)], xs[at(6, i)], xs[at(7, i)],
-             xs[at(8, i)], xs[at(9, i)], xs[at(10, i)], xs[at(11, i)])
+        x = lane12(xs, i)
         u = (cs[at(0, i)], cs[at(1, i)], cs[at(2, i)], cs[at(3, i)])
         x = rk4_step_lanes(t, x, u, p, h)
         xn[at(0, i)] = x[0]

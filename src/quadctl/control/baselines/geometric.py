@@ -46,8 +46,9 @@ from typing import Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from quadctl._jit import flat
+from quadctl._jit import fixed_tuple, flat
 from quadctl._jit import lane as at
+from quadctl.reference.smoothstep import N_REF
 from quadctl.control.interface import (
     R_ACC, R_DPSI, R_JERK, R_POS, R_PSI, R_VEL, Y_EULER, Y_EULER_RATES, Y_OMEGA, Y_POS, Y_R,
     Y_VEL, Controller, compiled,
@@ -274,13 +275,6 @@ def geometric_wrench_law(cp, y, r, cps, sps):
 
 
 @compiled
-def _r_tuple(r):
-    """The reference array r (N_R floats) as a tuple."""
-    return (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
-            r[13], r[14], r[15], r[16], r[17])
-
-
-@compiled
 def _y_lane(ys, i):
     """Column i of a lane group's (N_Y, LANES) measurement (its flat view) as a tuple, with
     constant indices."""
@@ -338,7 +332,7 @@ def geometric_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     measured phi and theta (`euler_trig`, the calls `geometric_step` makes) into rows 0-3 of W;
     the second is `geometric_u_law`, which LLVM vectorises. Every lane gets `geometric_step`'s
     bits, so none needs the engine's scalar fall-back."""
-    rt = _r_tuple(r)
+    rt = fixed_tuple(r, N_REF)
     cps = math.cos(rt[R_PSI])
     sps = math.sin(rt[R_PSI])
     ys = flat(Y)
@@ -371,7 +365,7 @@ def geometric_wrench_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     """`geometric_wrench_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`):
     cos psi_d, sin psi_d once for the group, then one loop over the lanes, with square roots
     but no libm call, which LLVM vectorises. Every lane gets `geometric_wrench_step`'s bits."""
-    rt = _r_tuple(r)
+    rt = fixed_tuple(r, N_REF)
     cps = math.cos(rt[R_PSI])
     sps = math.sin(rt[R_PSI])
     ys = flat(Y)

@@ -42,8 +42,9 @@ import numpy as np
 from pydantic import Field
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
-from quadctl._jit import flat
+from quadctl._jit import fixed_tuple, flat, lane12
 from quadctl._jit import lane as at
+from quadctl.reference.smoothstep import N_REF
 from quadctl.control.interface import (
     R_ACC, R_DDPSI, R_DPSI, R_JERK, R_POS, R_PSI, R_SNAP, R_VEL, Y_EULER, Y_EULER_RATES, Y_POS,
     Y_VEL, Controller, compiled,
@@ -183,13 +184,6 @@ def lqr_law(cp, y, r, c, s):
 
 
 @compiled
-def _ref_tuple(r):
-    """The reference array r (N_R floats) as a tuple."""
-    return (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12],
-            r[13], r[14], r[15], r[16], r[17])
-
-
-@compiled
 def lqr_step(cp, cs, t, y, r, u, internals, work):
     """One control step of u = u_hover + u_ff - K (x - x_ref) (module docstring): `lqr_law` on
     the arrays of one vehicle (read where the law uses them: as tuples loaded up front they
@@ -210,16 +204,14 @@ def lqr_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     taken once for the group, since the lanes share the reference; the loop over the lanes is
     `lqr_law` (arithmetic and `floor` only), which LLVM vectorises. Every lane gets
     `lqr_step`'s bits, so none needs the engine's scalar fall-back."""
-    rt = _ref_tuple(r)
+    rt = fixed_tuple(r, N_REF)
     c = math.cos(rt[R_PSI])
     s = math.sin(rt[R_PSI])
     ys = flat(Y)
     us = flat(U)
     it = flat(INT)
     for i in range(n):
-        yt = (ys[at(0, i)], ys[at(1, i)], ys[at(2, i)], ys[at(3, i)],
-              ys[at(4, i)], ys[at(5, i)], ys[at(6, i)], ys[at(7, i)],
-              ys[at(8, i)], ys[at(9, i)], ys[at(10, i)], ys[at(11, i)])
+        yt = lane12(ys, i)
         uu, iv = lqr_law(cp, yt, rt, c, s)
         us[at(0, i)] = uu[0]
         us[at(1, i)] = uu[1]

@@ -20,7 +20,7 @@ from scipy import stats
 from quadctl._jit import ERROR_MODEL, LANES, borrow
 from quadctl.sensors.lanerng import (
     FI, KI, WI, ZIGGURAT_NOR_INV_R, ZIGGURAT_NOR_R, normal_scalar, normals_block, normals_lanes,
-    pcg_lanes, pcg_next64, pcg_next_double, pcg_restore,
+    pcg_lanes, pcg_next64, pcg_next_double, pcg_restore, pcg_seeded,
 )
 
 SEEDS = [20260 + 7919 * lane for lane in range(LANES)]
@@ -235,6 +235,39 @@ def test_lane_state_array_layout_and_padding():
     assert (int(P[2, 1]) << 64) | int(P[3, 1]) == st["inc"]
 
 
+# Seeds of one and of two 32-bit words, the word boundary and the int64 limit.
+EDGE_SEEDS = [0, 1, 2, 12345, 2**31 - 1, 2**31, 2**32 - 1, 2**32, 2**32 + 1, 2**33,
+              2**53 + 7, 2**62, 2**63 - 2, 2**63 - 1]
+
+
+def test_seeded_states_are_those_of_default_rng():
+    """`pcg_seeded` (numpy's SeedSequence and PCG64 seeding, compiled) gives the state of
+    default_rng(seed) for every seed: the edge seeds and 4096 random ones below 2^63."""
+    rs = np.random.default_rng(2026).integers(0, 2**63 - 1, 4096, dtype=np.int64, endpoint=True)
+    small = np.random.default_rng(2027).integers(0, 2**32, 1024, dtype=np.int64)
+    groups = [EDGE_SEEDS] + [rs[k:k + LANES] for k in range(0, rs.size, LANES)]
+    groups += [small[k:k + LANES] for k in range(0, small.size, LANES)]
+    for seeds in groups:
+        P = pcg_seeded(seeds)
+        Q = pcg_lanes([np.random.default_rng(int(s)) for s in seeds])
+        np.testing.assert_array_equal(P, Q, err_msg=f"seeds {list(seeds)[:4]}...")
+    # ... and so the same draws: the lanes' normals are each Generator's own.
+    P = pcg_seeded(EDGE_SEEDS)
+    E = np.zeros((6, LANES))
+    normals_block(P, np.ones(LANES, dtype=np.bool_), E, 6, len(EDGE_SEEDS))
+    for lane, seed in enumerate(EDGE_SEEDS):
+        np.testing.assert_array_equal(E[:, lane], np.random.default_rng(seed).standard_normal(6))
+    assert not P[:, len(EDGE_SEEDS):].any()
+
+
+def test_seeded_refuses_what_default_rng_would_not_take_here():
+    with pytest.raises(ValueError, match="negative"):
+        pcg_seeded([3, -1])
+    with pytest.raises(ValueError, match="lanes"):
+        pcg_seeded(range(LANES + 1))
+    assert not pcg_seeded([]).any()
+
+
 @pytest.mark.parametrize("bit_generator", [np.random.MT19937, np.random.PCG64DXSM,
                                            np.random.Philox, np.random.SFC64])
 def test_other_bit_generators_are_refused(bit_generator):
@@ -281,10 +314,15 @@ def test_compiled_equals_the_same_code_uncompiled():
     code = textwrap.dedent(f"""
         import sys
         import numpy as np
-        from quadctl.sensors.lanerng import normals_block, normal_scalar, pcg_lanes
+        from quadctl.sensors.lanerng import normals_block, normal_scalar, pcg_lanes, pcg_seeded
         seeds = {SEEDS!r}
         masks = np.random.default_rng(3).random(({steps}, 32)) < 0.9
-        P = pcg_lanes([np.random.default_rng(s) for s in seeds])
+        with np.errstate(over="ignore"):
+            P = pcg_seeded(seeds)
+        assert (P == pcg_lanes([np.random.default_rng(s) for s in seeds])).all()
+        with np.errstate(over="ignore"):
+            P2 = pcg_seeded({EDGE_SEEDS!r})
+        assert (P2 == pcg_lanes([np.random.default_rng(s) for s in {EDGE_SEEDS!r}])).all()
         E = np.zeros((6, 32))
         vals = []
         with np.errstate(over="ignore"):

@@ -67,6 +67,52 @@ def test_lanes_that_end_early_do_not_change_the_others():
     _same(a, run_batch(sc, range(LANES), lanes=False))
 
 
+NAN_ABOVE = """
+import math
+from typing import ClassVar, Literal
+
+import numpy as np
+
+from quadctl.control import Y_POS, Controller, compiled
+
+
+@compiled
+def nan_above_step(cp, cs, t, y, r, u, internals, work):
+    # Hover thrust, and a NaN thrust once the measured x passes cp[0].
+    u[0] = cp[1] if y[Y_POS] < cp[0] else math.nan
+    u[1] = 0.0
+    u[2] = 0.0
+    u[3] = 0.0
+
+
+class NanAbove(Controller):
+    kind: Literal["nan_above"] = "nan_above"
+    x_max: float = 0.0
+
+    step: ClassVar = nan_above_step
+
+    def init(self, model, control_period, x0):
+        return np.array([self.x_max, model.g]), np.zeros(0)
+"""
+
+
+def test_lanes_whose_input_is_not_finite_end_there_and_alone(tmp_path):
+    """A controller that hovers and outputs NaN once the measured x (10 m, noise 0.05 m) passes
+    10.15 m (3 sigma: ~26 % of the runs last the second): the lanes cross it at different
+    steps and end there ("non-finite control input", with the rows they completed), the others
+    complete; each lane is its run alone."""
+    (tmp_path / "nan_above.py").write_text(NAN_ABOVE)
+    sc = quadctl.load_scenario("paper-asmc-noise", {
+        "sim.duration": 1.0, "sensor.sigma_position": 0.05,
+        "mission.start_attitude_deg": [0.0, 0.0, 0.0],          # a hover in place at x = 10 m
+        "controller": {"kind": f"{tmp_path / 'nan_above.py'}:NanAbove", "x_max": 10.15}})
+    a = run_batch(sc, range(LANES))
+    ended = a.status_code == kernel.STATUS_NONFINITE_INPUT
+    assert 0 < ended.sum() < LANES and (a.status_code[~ended] == 0).all()
+    assert len(set(a.rows[ended])) > 1 and (a.rows[~ended] == a.rows.max()).all()
+    _same(a, run_batch(sc, range(LANES), lanes=False))
+
+
 def test_a_user_controller_flies_in_lanes():
     sc = quadctl.load_scenario(EXAMPLES / "pd_hover.toml", {"sim.duration": 1.0})
     _same(run_batch(sc, range(9)), run_batch(sc, range(9), lanes=False))

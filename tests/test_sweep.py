@@ -534,3 +534,18 @@ def test_runs_of_one_drawn_scenario_go_to_the_batch_side_by_side(monkeypatch):
     got = run_chunk(plan.task(0), parallel=False)
     assert sorted(sizes) == [20, 20]
     pd.testing.assert_frame_equal(got, _rows_run_by_run(plan.task(0)))
+
+
+def test_default_chunk_is_whole_lane_groups_and_the_cli_default():
+    """The default chunk is a multiple of the lane group (a chunk of one scenario's runs flies
+    as full groups), and `quadctl sweep --chunk-size` defaults to it."""
+    from quadctl._jit import LANES
+    from quadctl.experiments.sweep import DEFAULT_CHUNK_SIZE
+    from quadctl.sim.batch import _tasks
+
+    assert DEFAULT_CHUNK_SIZE % LANES == 0
+    opt = next(p for p in cli.commands["sweep"].params if p.name == "chunk_size")
+    assert opt.default == DEFAULT_CHUNK_SIZE
+    ki = object()
+    tasks = _tasks([ki] * DEFAULT_CHUNK_SIZE, lanes=True)
+    assert [len(t) for t in tasks] == [LANES] * (DEFAULT_CHUNK_SIZE // LANES)

@@ -357,7 +357,9 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
                    "LocalCluster on 127.0.0.1).")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Workers of that LocalCluster (default: the cores available).")
-@click.option("--chunk-size", type=click.IntRange(min=1), default=100, show_default=True,
+# default: quadctl.experiments.sweep.DEFAULT_CHUNK_SIZE (not imported here: start-up time;
+# tests/test_sweep.py checks that they agree)
+@click.option("--chunk-size", type=click.IntRange(min=1), default=96, show_default=True,
               help="Runs per chunk (one kernel call, one file; the unit of --resume). With "
                    "dask, give every worker several chunks.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,

@@ -128,6 +128,32 @@ def pcg_lanes(generators: Sequence[np.random.Generator]) -> np.ndarray:
     return P
 
 
+def pcg_seeded(seeds) -> np.ndarray:
+    """The lane state array of ``numpy.random.default_rng(seed)`` for each seed, made without
+    the Generators: `pcg_lanes` of them, bit for bit, in about a hundredth of the time
+    (`pcg_seed_lanes`, compiled). A lane group whose Generators are only drawn from in the lanes
+    (`quadctl.sim.batch.run_group`) needs no Generator objects at all.
+
+    Parameters
+    ----------
+    seeds
+        Up to LANES non-negative integers below 2^63; seed l is lane l.
+
+    Returns
+    -------
+    numpy.ndarray
+        P, shape (4, LANES), uint64 (as `pcg_lanes`; lanes beyond ``len(seeds)`` are zero).
+    """
+    seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+    if len(seeds) > LANES:
+        raise ValueError(f"pcg_seeded: {len(seeds)} seeds for {LANES} lanes")
+    if len(seeds) and seeds.min() < 0:
+        raise ValueError(f"pcg_seeded: seed {int(seeds.min())} is negative")
+    P = np.zeros((4, LANES), dtype=np.uint64)
+    pcg_seed_lanes(seeds, P)
+    return P
+
+
 def pcg_restore(generators: Sequence[np.random.Generator], P: np.ndarray) -> None:
     """Write the lane states P (from `pcg_lanes`, advanced by draws) back into the Generators.
 
@@ -236,6 +262,90 @@ def _pcg_step(hi, lo, inc_hi, inc_lo):
     n_lo = m_lo + inc_lo
     carry = _U1 if n_lo < m_lo else _U0
     return m_hi + inc_hi + carry, n_lo
+
+
+# numpy's SeedSequence (``numpy/random/bit_generator.pyx``, after M. E. O'Neill's
+# "Developing a seed_seq Alternative", 2015): a pool of 4 32-bit words mixed from the seed's
+# 32-bit words by multiply-xorshift hashes, then the state words drawn from the pool. All
+# arithmetic modulo 2^32, carried in uint64 and masked.
+_SS_INIT_A = np.uint64(0x43B0D7E5)
+_SS_MULT_A = np.uint64(0x931E8875)
+_SS_INIT_B = np.uint64(0x8B51F9DD)
+_SS_MULT_B = np.uint64(0x58F38DED)
+_SS_MIX_L = np.uint64(0xCA01F9DD)
+_SS_MIX_R = np.uint64(0x4973F715)
+_U16 = np.uint64(16)
+
+
+@hot
+def _ss_hashmix(value, hc):
+    """SeedSequence's ``hashmix``: returns (hashed value, next hash constant)."""
+    value = value ^ hc
+    hc = (hc * _SS_MULT_A) & _LOW32
+    value = (value * hc) & _LOW32
+    return value ^ (value >> _U16), hc
+
+
+@hot
+def _ss_mix(x, y):
+    """SeedSequence's ``mix`` of two pool words."""
+    r = (_SS_MIX_L * x - _SS_MIX_R * y) & _LOW32
+    return r ^ (r >> _U16)
+
+
+@hot
+def _seed_state(seed):
+    """The four 64-bit words of ``SeedSequence(seed).generate_state(4, numpy.uint64)`` for a
+    seed 0 <= seed < 2^63 (its entropy: one 32-bit word, or two, low word first)."""
+    s = np.uint64(seed)
+    # The pool: the entropy words hashed in, zeros past its end (so that a seed below 2^32,
+    # one word, and the same seed as two words with a zero high word give the same pool), ...
+    hc = _SS_INIT_A
+    m0, hc = _ss_hashmix(s & _LOW32, hc)
+    m1, hc = _ss_hashmix(s >> _U32, hc)
+    m2, hc = _ss_hashmix(_U0, hc)
+    m3, hc = _ss_hashmix(_U0, hc)
+    pool = [m0, m1, m2, m3]
+    # ... then every word mixed into every other, so that late words affect early ones.
+    for i_src in range(4):
+        for i_dst in range(4):
+            if i_src != i_dst:
+                h, hc = _ss_hashmix(pool[i_src], hc)
+                pool[i_dst] = _ss_mix(pool[i_dst], h)
+    # generate_state: eight 32-bit words cycling over the pool, paired little-endian.
+    hb = _SS_INIT_B
+    out = [_U0, _U0, _U0, _U0]
+    for i in range(8):
+        v = pool[i % 4] ^ hb
+        hb = (hb * _SS_MULT_B) & _LOW32
+        v = (v * hb) & _LOW32
+        v = v ^ (v >> _U16)
+        if i % 2 == 0:
+            out[i // 2] = v
+        else:
+            out[i // 2] = out[i // 2] | (v << _U32)
+    return out[0], out[1], out[2], out[3]
+
+
+@njit(cache=True, nogil=True, error_model=ERROR_MODEL)
+def pcg_seed_lanes(seeds, P):
+    """Column l of P (4, LANES) uint64 <- the PCG64 state of ``default_rng(seeds[l])``, for
+    l < len(seeds) (seeds: int64, 0 <= seed < 2^63; see `pcg_seeded`). numpy's PCG64 seeds
+    itself with ``pcg64_set_seed``: from the SeedSequence words (w0, w1, w2, w3), initstate =
+    w0 2^64 + w1 and initseq = w2 2^64 + w3; then inc = 2 initseq + 1, the state s = inc (one
+    step from 0), s += initstate, and one more step."""
+    for l in range(min(seeds.size, LANES)):
+        w0, w1, w2, w3 = _seed_state(seeds[l])
+        inc_hi = (w2 << _U1) | (w3 >> _U63)
+        inc_lo = (w3 << _U1) | _U1
+        lo = inc_lo + w1
+        carry = _U1 if lo < inc_lo else _U0
+        hi = inc_hi + w0 + carry
+        hi, lo = _pcg_step(hi, lo, inc_hi, inc_lo)
+        P[PCG_STATE_HI, l] = hi
+        P[PCG_STATE_LO, l] = lo
+        P[PCG_INC_HI, l] = inc_hi
+        P[PCG_INC_LO, l] = inc_lo
 
 
 @hot

@@ -36,8 +36,7 @@ from quadctl import _jit  # noqa: F401  (sets the source-keyed numba cache befor
 from quadctl.sim import kernel
 from quadctl._jit import LANES
 from quadctl.sim.kernel import N_METRICS, REASONS
-from quadctl.sensors.estimation import SP_NOISY
-from quadctl.sensors.lanerng import pcg_lanes
+from quadctl.sensors.lanerng import pcg_seeded
 from quadctl.sim.lanes import run_lanes
 
 
@@ -253,12 +252,11 @@ def run_group(ki, seeds, *, status, rows, metrics, final_x, final_u, final_int):
     if not 1 <= n <= LANES:
         raise ValueError(f"a lane group holds 1 to {LANES} runs, not {n}")
     # The noise: each run's own default_rng(seed), drawn in the lanes from its PCG64 state
-    # (`quadctl.sensors.lanerng`: the same bits as the Generator's own draws). A scenario
-    # without noise or wind draws nothing: its lanes get placeholders, made once (a group of
-    # short missions would otherwise spend a fifth of its time making generators).
-    noisy = ki.sensor_p[SP_NOISY] != 0.0
-    pcg = (pcg_lanes([np.random.default_rng(int(s)) for s in seeds]) if noisy
-           else np.zeros((4, LANES), dtype=np.uint64))
+    # (`quadctl.sensors.lanerng`: the same bits as the Generator's own draws), the state made
+    # from the seed in compiled code without the Generator (`pcg_seeded`: 16 us a group, where
+    # making the 32 Generators took 750 us, a twentieth of a group of 5 s missions). A scenario
+    # without wind gets placeholder wind generators, made once.
+    pcg = pcg_seeded(seeds)
     if ki.sim_p[kernel.SP_WIND] != 0.0:
         winds = [wind_generator(int(s)) for s in seeds]
         # The tuple has LANES entries (its length is part of the compiled type): the padding

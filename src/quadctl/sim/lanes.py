@@ -24,7 +24,9 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from quadctl._jit import ERROR_MODEL, LANES, borrow, column, fixed_tuple, flat, hot, put
+from quadctl._jit import (
+    ERROR_MODEL, LANES, borrow, column, fixed_tuple, flat, hot, lane12, put,
+)
 from quadctl._jit import lane as at
 
 from quadctl.control.interface import N_Y
@@ -159,12 +161,24 @@ def _put_final(fxs, fus, row, c, u):
 
 
 @hot
-def _end(lane, status, t, st, M, active):
-    """Lane `lane` ends at time t with `status` (as `kernel.run_mission` ends a run); returns 1."""
+def _end(lane, status, k, t, st, rw, M, active):
+    """Lane `lane` ends at control step k (time t) with `status`, as `kernel.run_mission` ends
+    a run: k rows completed (a lane still running at the end has the last step's k + 1, set
+    after the loop); returns 1."""
     st[lane] = status
+    rw[lane] = k
     M[M_T_END, lane] = t
     active[lane] = False
     return 1
+
+
+@hot
+def _finite_sum12(x):
+    """Whether the 12-tuple x is finite, from the finiteness of its sum: a NaN or an infinity
+    in x makes the sum NaN or infinite. (A sum of finite values that overflows reads as not
+    finite; that lane is then recomputed by the scalar step, which gives the same bits.)"""
+    return math.isfinite(x[0] + x[1] + x[2] + x[3] + x[4] + x[5] + x[6] + x[7] + x[8] + x[9]
+                         + x[10] + x[11])
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
@@ -182,7 +196,10 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     Every stage that is a few operations per lane is one loop over all the lanes, written on
     the flat views (`quadctl._jit.lane`) and on rows (`quadctl._jit.column`) of the same
     kernels the single run calls, so that LLVM vectorises it; a lane that has ended is computed
-    with the others but keeps nothing (its row's `keep` is off)."""
+    with the others but keeps nothing (its row's `keep` is off). What needs a lane by lane pass
+    (a lane ends; a lane's controller output or new state is not finite and takes the scalar
+    step) is counted in the vector loop that finds it, and the pass runs only when the count is
+    not zero: in most steps of most groups, never."""
     X = borrow(X)
     XN = borrow(XN)
     pcg = borrow(pcg)
@@ -258,18 +275,22 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
         if n_delay != 0:
             delay_init(Q[:, lane], sim_p)
     n_active = n
+    k_last = 0
     for k in range(n_ctrl + 1):
         t = k * Tc
         reference_at(t, waypoints, knots, psi_d, r)
         # The termination check (in lanes), the noise of the lanes that go on (each from its own
         # stream), the measurement (in lanes).
+        ending = 0
         for i in range(n):
-            fs[at(F_STATUS, i)] = terminate(plant_config_lane(plant_key, X, xs, i, plant_p), r,
-                                            sim_t)
-        for lane in range(n):
-            status = int(fs[at(F_STATUS, lane)])
-            if active[lane] and status != STATUS_COMPLETED:
-                n_active -= _end(lane, status, t, st, M, active)
+            status = terminate(plant_config_lane(plant_key, X, xs, i, plant_p), r, sim_t)
+            fs[at(F_STATUS, i)] = status
+            ending += 1 if active[i] and status != STATUS_COMPLETED else 0
+        if ending != 0:
+            for lane in range(n):
+                status = int(fs[at(F_STATUS, lane)])
+                if active[lane] and status != STATUS_COMPLETED:
+                    n_active -= _end(lane, status, k, t, st, rw, M, active)
         if noisy:
             # Six normals per running lane, each lane's from its own stream (in lanes: the
             # bits of `draw_sample`'s rng.standard_normal()), times the channels' deviations.
@@ -298,19 +319,23 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
             for i in range(n):
                 cs0[at(j, i)] = css[at(j, i)]
         in_lanes = controller_step_lanes(ctrl_key, ctrl_p, CS, t, Y, r, U, INT, W, n)
+        redo = n_active
         if in_lanes:
+            redo = 0
             for i in range(n):
                 ok = (math.isfinite(us[at(0, i)]) and math.isfinite(us[at(1, i)])
                       and math.isfinite(us[at(2, i)]) and math.isfinite(us[at(3, i)]))
                 fs[at(F_BAD, i)] = 0.0 if ok else 1.0
-        for lane in range(n):
-            if not active[lane] or (in_lanes and fs[at(F_BAD, lane)] == 0.0):
-                continue
-            if in_lanes:
-                for j in range(n_cs):
-                    CS[j, lane] = CS0[j, lane]
-            controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r, U[:, lane],
-                            INT[:, lane], W[:, lane])
+                redo += 1 if active[i] and not ok else 0
+        if redo != 0:
+            for lane in range(n):
+                if not active[lane] or (in_lanes and fs[at(F_BAD, lane)] == 0.0):
+                    continue
+                if in_lanes:
+                    for j in range(n_cs):
+                        CS[j, lane] = CS0[j, lane]
+                controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r, U[:, lane],
+                                INT[:, lane], W[:, lane])
         # The computation delay and the wind (lane by lane, if any), the actuator chain, the
         # metrics and the final row (in lanes).
         if n_delay != 0:
@@ -326,6 +351,7 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
                     WIND[2, lane] = wind[2]
         plant_actuate_lanes(plant_key, output, X, U, CMD, plant_p, F[F_FMAX], F[F_SAT], active,
                             n)
+        bad = 0
         for i in range(n):
             u = (us[at(0, i)], us[at(1, i)], us[at(2, i)], us[at(3, i)])
             ok = (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
@@ -333,6 +359,7 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
             go = active[i] and ok
             fs[at(F_KEEP, i)] = 1.0 if go else 0.0
             fs[at(F_BAD, i)] = 1.0 if active[i] and not ok else 0.0
+            bad += 1 if active[i] and not ok else 0
             c = plant_config_lane(plant_key, X, xs, i, plant_p)
             g_hat = its[at(gr_row, i)] if has_gr else 0.0
             update_metrics(ms, column(i, go), k, c, r,
@@ -344,11 +371,11 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
         for j in range(n_int):
             for i in range(n):
                 put(fis, column(i, fs[at(F_KEEP, i)] != 0.0), j, its[at(j, i)])
-        for lane in range(n):
-            if fs[at(F_BAD, lane)] != 0.0:
-                n_active -= _end(lane, STATUS_NONFINITE_INPUT, t, st, M, active)
-            elif active[lane]:
-                rw[lane] = k + 1
+        if bad != 0:
+            for lane in range(n):
+                if fs[at(F_BAD, lane)] != 0.0:
+                    n_active -= _end(lane, STATUS_NONFINITE_INPUT, k, t, st, rw, M, active)
+        k_last = k
         if n_active == 0 or k == n_ctrl:
             break
         for j in range(n_sub):
@@ -358,19 +385,33 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
             # `kernel.run_mission` takes it (the lane loop's formula does not apply there, or
             # the run diverges); then the new states become the states (the arrays swap; a
             # lane that has ended goes on being computed, and nothing reads it).
-            for i in range(n):
-                fs[at(F_FINITE, i)] = 1.0
-            for m in range(n_state):
+            redo = 0
+            if n_state == 12:
+                # The paper's 12-state: the lane's column in registers (`quadctl._jit.lane12`).
                 for i in range(n):
-                    ok = math.isfinite(xn[at(m, i)])
-                    fs[at(F_FINITE, i)] = fs[at(F_FINITE, i)] if ok else 0.0
-            for lane in range(n):
-                if active[lane] and fs[at(F_FINITE, lane)] == 0.0:
-                    x = plant_advance(plant_key, tj, plant_state(plant_key, X[:, lane]),
-                                      CMD[:, lane],
-                                      (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
-                                      plant_p, dt)
-                    for m in range(n_state):
-                        XN[m, lane] = x[m]
+                    ok = _finite_sum12(lane12(xn, i))
+                    fs[at(F_FINITE, i)] = 1.0 if ok else 0.0
+                    redo += 1 if active[i] and not ok else 0
+            else:
+                for i in range(n):
+                    fs[at(F_FINITE, i)] = 1.0
+                for m in range(n_state):
+                    for i in range(n):
+                        ok = math.isfinite(xn[at(m, i)])
+                        fs[at(F_FINITE, i)] = fs[at(F_FINITE, i)] if ok else 0.0
+                for i in range(n):
+                    redo += 1 if active[i] and fs[at(F_FINITE, i)] == 0.0 else 0
+            if redo != 0:
+                for lane in range(n):
+                    if active[lane] and fs[at(F_FINITE, lane)] == 0.0:
+                        x = plant_advance(plant_key, tj, plant_state(plant_key, X[:, lane]),
+                                          CMD[:, lane],
+                                          (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
+                                          plant_p, dt)
+                        for m in range(n_state):
+                            XN[m, lane] = x[m]
             X, XN = XN, X
             xs, xn = xn, xs
+    for lane in range(n):
+        if active[lane]:
+            rw[lane] = k_last + 1

@@ -39,13 +39,14 @@ from quadctl.plant.interface import (
 )
 from quadctl.reference.smoothstep import N_REF, reference_at
 from quadctl.sensors.estimation import N_SENSOR_PARAMS, SP_SIGMA, measure_row
-from quadctl.sensors.lanerng import normals_block, pcg_lanes
+from quadctl.sensors.lanerng import normals_block, pcg_lanes, pcg_seeded
 from quadctl.sim.engine import kernel_inputs
 from quadctl.sim.kernel import (
     N_METRICS, N_SIM_PARAMS, apply, controller_output, controller_step, metrics_init, sense,
     terminate, update_metrics,
 )
 from quadctl.sim.lanes import _put_final, controller_step_lanes, run_lanes
+from quadctl.wind.models import WIND_SPAWN_KEY
 
 HERE = Path(__file__).resolve().parent
 CEILING = 1.5e8          # vehicle-steps/s on the two cores (issue #14)
@@ -218,8 +219,6 @@ def stage_costs(name, repeats, reps=20000):
 
 def group_cost(name, repeats, duration=10.0):
     """ns per vehicle-step of one full group (run_lanes) on a mission of `duration` s."""
-    from quadctl.sim.engine import wind_generator
-
     sc = quadctl.load_scenario(name, {"sim.duration": duration})
     ki = kernel_inputs(sc)
     n = LANES
@@ -230,9 +229,8 @@ def group_cost(name, repeats, duration=10.0):
         mm = np.zeros((n, N_METRICS))
         fx, fu = np.full((n, 12), np.nan), np.full((n, 4), np.nan)
         fi = np.full((n, max(ki.n_int, 1)), np.nan)
-        winds = tuple(wind_generator(s) for s in range(n))
         run_lanes(ki.plant_key, ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d,
-                  ki.sensor_p, pcg_lanes([np.random.default_rng(s) for s in range(n)]), winds,
+                  ki.sensor_p, pcg_seeded(range(n)), pcg_seeded(range(n), spawn=WIND_SPAWN_KEY),
                   ki.wind_p, ki.ctrl_key, ki.ctrl_p, ki.ctrl_s0, ki.n_work, ki.sim_p, n, st, rw,
                   mm, fx, fu, fi)
 

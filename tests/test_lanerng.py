@@ -260,11 +260,28 @@ def test_seeded_states_are_those_of_default_rng():
     assert not P[:, len(EDGE_SEEDS):].any()
 
 
+@pytest.mark.parametrize("spawn", [1, 7, 2**32 - 1])
+def test_seeded_spawned_states_are_those_of_the_spawned_streams(spawn):
+    """With a spawn key: the state of default_rng(SeedSequence(seed, spawn_key=(spawn,))), the
+    way a run's wind stream is made (`quadctl.sim.engine.wind_generator`, key 1)."""
+    from quadctl.sim.engine import wind_generator
+
+    rs = np.random.default_rng(spawn).integers(0, 2**63 - 1, 256, dtype=np.int64)
+    for seeds in [EDGE_SEEDS] + [rs[k:k + LANES] for k in range(0, rs.size, LANES)]:
+        want = [np.random.default_rng(np.random.SeedSequence(int(s), spawn_key=(spawn,)))
+                for s in seeds]
+        np.testing.assert_array_equal(pcg_seeded(seeds, spawn=spawn), pcg_lanes(want))
+    np.testing.assert_array_equal(pcg_seeded(EDGE_SEEDS, spawn=1),
+                                  pcg_lanes([wind_generator(s) for s in EDGE_SEEDS]))
+
+
 def test_seeded_refuses_what_default_rng_would_not_take_here():
     with pytest.raises(ValueError, match="negative"):
         pcg_seeded([3, -1])
     with pytest.raises(ValueError, match="lanes"):
         pcg_seeded(range(LANES + 1))
+    with pytest.raises(ValueError, match="spawn key"):
+        pcg_seeded([1], spawn=2**32)
     assert not pcg_seeded([]).any()
 
 

@@ -195,3 +195,40 @@ def test_invalid_wind_parameters(overrides, key):
 def test_arrays_may_be_lists():
     wind = WindParams(kind="constant", mean=[1, 2, 3], intensities=[0.5, 0.5, 0.5])
     assert wind.mean == (1.0, 2.0, 3.0)
+
+
+@pytest.mark.parametrize("wind", [
+    {"kind": "dryden", "intensities": [1.0, 2.0, 0.5], "length_scales": [2.0, 3.0, 1.0],
+     "airspeed": 5.0, "mean": [1.0, -0.5, 0.0]},
+    {"kind": "gust", "gust_start": 0.2, "gust_duration": 0.5, "gust_amplitude": [3.0, 1.0, 0.5]},
+])
+def test_a_lane_group_draws_each_runs_own_wind(wind):
+    """The lane engine's wind (`quadctl.sim.lanes`: each lane's stream seeded in compiled code
+    with the wind's spawn key, its normals drawn in lanes, the Dryden filters and the gust on
+    rows) against the scalar loop's `wind_step` from each run's own `wind_generator`: a group of
+    rigid bodies with aerodynamics, which the wind pushes, is each run alone, bit for bit."""
+    import quadctl
+    from quadctl.sim.batch import run_batch, run_group
+    from quadctl.sim.engine import kernel_inputs
+
+    sc = quadctl.load_scenario("paper-geometric", {
+        "plant.kind": "rigid-body", "plant.preset": "hummingbird", "sim.duration": 1.0,
+        "wind": wind})
+    seeds = np.arange(9)
+    alone = run_batch(sc, seeds, lanes=False)
+    n = len(seeds)
+    out = dict(status=np.zeros(n, np.int64), rows=np.zeros(n, np.int64),
+               metrics=np.zeros_like(alone.kernel_metrics), final_x=np.full((n, 12), np.nan),
+               final_u=np.full((n, 4), np.nan), final_int=np.full(alone.final_int.shape, np.nan))
+    run_group(kernel_inputs(sc), seeds, **out)
+    assert (out["status"] == 0).all()
+    np.testing.assert_array_equal(out["rows"], alone.rows)
+    np.testing.assert_array_equal(out["metrics"], alone.kernel_metrics)
+    np.testing.assert_array_equal(out["final_x"], alone.final_x)
+    np.testing.assert_array_equal(out["final_u"], alone.final_u)
+    np.testing.assert_array_equal(out["final_int"], alone.final_int)
+    # The wind moved the vehicles: without it they end elsewhere.
+    still = run_batch(quadctl.load_scenario("paper-geometric", {
+        "plant.kind": "rigid-body", "plant.preset": "hummingbird", "sim.duration": 1.0}),
+        seeds[:1], lanes=False)
+    assert np.abs(still.final_x[0, :3] - alone.final_x[0, :3]).max() > 1e-4

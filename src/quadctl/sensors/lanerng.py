@@ -128,9 +128,9 @@ def pcg_lanes(generators: Sequence[np.random.Generator]) -> np.ndarray:
     return P
 
 
-def pcg_seeded(seeds) -> np.ndarray:
+def pcg_seeded(seeds, spawn: int = -1) -> np.ndarray:
     """The lane state array of ``numpy.random.default_rng(seed)`` for each seed, made without
-    the Generators: `pcg_lanes` of them, bit for bit, in about a hundredth of the time
+    the Generators: `pcg_lanes` of them, bit for bit, in a fortieth of the time
     (`pcg_seed_lanes`, compiled). A lane group whose Generators are only drawn from in the lanes
     (`quadctl.sim.batch.run_group`) needs no Generator objects at all.
 
@@ -138,6 +138,10 @@ def pcg_seeded(seeds) -> np.ndarray:
     ----------
     seeds
         Up to LANES non-negative integers below 2^63; seed l is lane l.
+    spawn
+        If >= 0 (below 2^32), the Generators are instead
+        ``default_rng(SeedSequence(seed, spawn_key=(spawn,)))``, the streams spawned from the
+        seeds (a run's wind has spawn key 1: `quadctl.sim.engine.wind_generator`).
 
     Returns
     -------
@@ -149,8 +153,10 @@ def pcg_seeded(seeds) -> np.ndarray:
         raise ValueError(f"pcg_seeded: {len(seeds)} seeds for {LANES} lanes")
     if len(seeds) and seeds.min() < 0:
         raise ValueError(f"pcg_seeded: seed {int(seeds.min())} is negative")
+    if not -1 <= spawn < 2**32:
+        raise ValueError(f"pcg_seeded: spawn key {spawn} is not a 32-bit word")
     P = np.zeros((4, LANES), dtype=np.uint64)
-    pcg_seed_lanes(seeds, P)
+    pcg_seed_lanes(seeds, int(spawn), P)
     return P
 
 
@@ -294,9 +300,11 @@ def _ss_mix(x, y):
 
 
 @hot
-def _seed_state(seed):
+def _seed_state(seed, spawn):
     """The four 64-bit words of ``SeedSequence(seed).generate_state(4, numpy.uint64)`` for a
-    seed 0 <= seed < 2^63 (its entropy: one 32-bit word, or two, low word first)."""
+    seed 0 <= seed < 2^63 (its entropy: one 32-bit word, or two, low word first), or with
+    spawn >= 0 of ``SeedSequence(seed, spawn_key=(spawn,))`` (the seed's words padded with zeros
+    to the pool's 4, then the spawn key's word: one more word to mix in)."""
     s = np.uint64(seed)
     # The pool: the entropy words hashed in, zeros past its end (so that a seed below 2^32,
     # one word, and the same seed as two words with a zero high word give the same pool), ...
@@ -312,6 +320,11 @@ def _seed_state(seed):
             if i_src != i_dst:
                 h, hc = _ss_hashmix(pool[i_src], hc)
                 pool[i_dst] = _ss_mix(pool[i_dst], h)
+    # Entropy beyond the pool (the spawn key), mixed into every word.
+    if spawn >= 0:
+        for i_dst in range(4):
+            h, hc = _ss_hashmix(np.uint64(spawn), hc)
+            pool[i_dst] = _ss_mix(pool[i_dst], h)
     # generate_state: eight 32-bit words cycling over the pool, paired little-endian.
     hb = _SS_INIT_B
     out = [_U0, _U0, _U0, _U0]
@@ -328,14 +341,15 @@ def _seed_state(seed):
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
-def pcg_seed_lanes(seeds, P):
-    """Column l of P (4, LANES) uint64 <- the PCG64 state of ``default_rng(seeds[l])``, for
-    l < len(seeds) (seeds: int64, 0 <= seed < 2^63; see `pcg_seeded`). numpy's PCG64 seeds
+def pcg_seed_lanes(seeds, spawn, P):
+    """Column l of P (4, LANES) uint64 <- the PCG64 state of ``default_rng(seeds[l])`` (spawn
+    -1) or of the stream with spawn key (spawn,), for l < len(seeds) (seeds: int64,
+    0 <= seed < 2^63; see `pcg_seeded`). numpy's PCG64 seeds
     itself with ``pcg64_set_seed``: from the SeedSequence words (w0, w1, w2, w3), initstate =
     w0 2^64 + w1 and initseq = w2 2^64 + w3; then inc = 2 initseq + 1, the state s = inc (one
     step from 0), s += initstate, and one more step."""
     for l in range(min(seeds.size, LANES)):
-        w0, w1, w2, w3 = _seed_state(seeds[l])
+        w0, w1, w2, w3 = _seed_state(seeds[l], spawn)
         inc_hi = (w2 << _U1) | (w3 >> _U63)
         inc_lo = (w3 << _U1) | _U1
         lo = inc_lo + w1

@@ -38,6 +38,7 @@ from quadctl._jit import LANES
 from quadctl.sim.kernel import N_METRICS, REASONS
 from quadctl.sensors.lanerng import pcg_seeded
 from quadctl.sim.lanes import run_lanes
+from quadctl.wind.models import WIND_SPAWN_KEY
 
 
 @dataclass(frozen=True, eq=False)
@@ -246,37 +247,25 @@ def run_group(ki, seeds, *, status, rows, metrics, final_x, final_u, final_int):
     """Runs of one scenario's kernel inputs `ki` (one per seed, at most LANES) side by side in
     one lane group (`quadctl.sim.lanes.run_lanes`); results into the given arrays, as
     `quadctl.sim.engine.run_kernel` gives them run by run."""
-    from quadctl.sim.engine import wind_generator
-
     n = len(seeds)
     if not 1 <= n <= LANES:
         raise ValueError(f"a lane group holds 1 to {LANES} runs, not {n}")
     # The noise: each run's own default_rng(seed), drawn in the lanes from its PCG64 state
     # (`quadctl.sensors.lanerng`: the same bits as the Generator's own draws), the state made
     # from the seed in compiled code without the Generator (`pcg_seeded`: 16 us a group, where
-    # making the 32 Generators took 750 us, a twentieth of a group of 5 s missions). A scenario
-    # without wind gets placeholder wind generators, made once.
+    # making the 32 Generators took 750 us, a twentieth of a group of 5 s missions).
     pcg = pcg_seeded(seeds)
-    if ki.sim_p[kernel.SP_WIND] != 0.0:
-        winds = [wind_generator(int(s)) for s in seeds]
-        # The tuple has LANES entries (its length is part of the compiled type): the padding
-        # lanes are never run, so they may share the first run's generator.
-        winds = tuple(winds + [winds[0]] * (LANES - n))
-    else:
-        winds = _no_wind()
+    # The wind: each run's own stream (`quadctl.sim.engine.wind_generator`, spawn key 1),
+    # drawn in the lanes the same way.
+    wind_pcg = (pcg_seeded(seeds, spawn=WIND_SPAWN_KEY) if ki.sim_p[kernel.SP_WIND] != 0.0
+                else _NO_WIND)
     run_lanes(ki.plant_key, ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p,
-              pcg, winds, ki.wind_p, ki.ctrl_key, ki.ctrl_p, ki.ctrl_s0,
+              pcg, wind_pcg, ki.wind_p, ki.ctrl_key, ki.ctrl_p, ki.ctrl_s0,
               ki.n_work, ki.sim_p, n, status, rows, metrics, final_x, final_u, final_int)
 
 
-_NO_WIND: list = []
-
-
-def _no_wind() -> tuple:
-    """LANES placeholder wind generators, never drawn from (a scenario without wind)."""
-    if not _NO_WIND:
-        _NO_WIND.append((np.random.default_rng(0),) * LANES)
-    return _NO_WIND[0]
+# The wind state array of a group without wind (never drawn from).
+_NO_WIND = np.zeros((4, LANES), dtype=np.uint64)
 
 
 def _inputs(scenarios):

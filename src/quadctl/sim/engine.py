@@ -11,6 +11,7 @@ from quadctl.reference.smoothstep import N_REF
 from quadctl.sensors.estimation import N_MEAS, draw_noise
 from quadctl.sim import kernel
 from quadctl.sim.result import Result
+from quadctl.wind.models import WIND_SPAWN_KEY
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,7 @@ def wind_generator(seed: int) -> np.random.Generator:
     """The generator of a run's wind turbulence: a stream of its own, spawned from the run's
     seed (``SeedSequence(seed, spawn_key=(1,))``), so that the same seed gives the same gusts
     and turning the wind on leaves the measurement noise of ``default_rng(seed)`` unchanged."""
-    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(1,)))
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(WIND_SPAWN_KEY,)))
 
 
 def run_kernel(ki: KernelInputs, seed: int, *, record: bool, outs=None, metrics, final_x,

@@ -44,10 +44,13 @@ from quadctl.sensors.lanerng import normals_block
 from quadctl.sim.kernel import (
     M_T_END, N_METRICS, N_SIM_PARAMS, SP_DELAY, SP_DT, SP_FULL, SP_GR, SP_NCTRL, SP_NINT,
     SP_NSUB, SP_WIND, STATUS_COMPLETED, STATUS_NONFINITE_INPUT, controller_output,
-    controller_step, delay_command, delay_init, draw_wind, metrics_init, terminate,
+    controller_step, delay_command, delay_init, metrics_init, terminate,
     update_metrics,
 )
-from quadctl.wind.models import N_WIND_STATE, wind_init
+from quadctl.wind.models import (
+    N_WIND_PARAMS, N_WIND_STATE, WP_GUST, WP_GUST_D, WP_GUST_T0, WP_TURB, gust_shape,
+    wind_init_row, wind_step_row,
+)
 
 
 def controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
@@ -78,16 +81,16 @@ def _ol_controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
-def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wind_rngs,
+def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wind_pcg,
               wind_p, ctrl_key, ctrl_p, ctrl_s0, n_work, sim_p, n, status, rows, metrics,
               final_x, final_u, final_int):
     """Simulate the first `n` lanes of a group of one scenario, recording metrics only.
 
     The arguments are those of `quadctl.sim.kernel.run_mission` for one run, except: `pcg` is
     the (4, LANES) state array of the lanes' measurement-noise Generators
-    (`quadctl.sensors.lanerng.pcg_lanes`; advanced in place, to be put back with
-    `pcg_restore`), `wind_rngs` a tuple of `LANES` Generators (lane l's wind stream; lanes n..
-    are padding and never drawn from), `ctrl_s0` is the controller's initial state
+    (`quadctl.sensors.lanerng.pcg_seeded`, or `pcg_lanes` of Generators; advanced in place, to
+    be put back with `pcg_restore`), `wind_pcg` that of their wind Generators
+    (`quadctl.sim.engine.wind_generator`), `ctrl_s0` is the controller's initial state
     (every lane starts from a copy), and the results of lane l go to status[l], rows[l],
     metrics[l] (N_METRICS), final_x[l], final_u[l], final_int[l]. The GIL is released.
     """
@@ -113,13 +116,14 @@ def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     st = np.zeros(n, dtype=np.int64)
     rw = np.zeros(n, dtype=np.int64)
     _lanes(plant_key, X, np.zeros((n_state, LANES)), plant_p, waypoints, knots, psi_d, sensor_p,
-           pcg, wind_rngs, wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, M, FX, FU, FI,
+           pcg, wind_pcg, wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, M, FX, FU, FI,
            np.zeros((4, LANES)), np.zeros((3, LANES)), np.zeros(N_REF), np.zeros((N_Y, LANES)),
            np.zeros((N_SENSOR_STATE, LANES)), np.zeros((4, LANES)), np.zeros((6, LANES)),
            np.zeros((n_int, LANES)), np.zeros((max(n_work, 1), LANES)),
            np.zeros((N_WIND_STATE, LANES)), np.ones(LANES, dtype=np.bool_),
            np.zeros((ctrl_s0.size, LANES)),
-           np.zeros((4 * max(int(sim_p[SP_DELAY]), 1), LANES)), np.zeros((N_F, LANES)))
+           np.zeros((4 * max(int(sim_p[SP_DELAY]), 1), LANES)), np.zeros((N_F, LANES)),
+           np.zeros((6, LANES)))
     status[:n] = st
     rows[:n] = rw
     metrics[:n] = M[:, :n].T
@@ -173,6 +177,12 @@ def _end(lane, status, k, t, st, rw, M, active):
 
 
 @hot
+def _normals6(es, i):
+    """Lane i's six normals, rows 0-5 of the flat view es of a (6, LANES) array."""
+    return (es[at(0, i)], es[at(1, i)], es[at(2, i)], es[at(3, i)], es[at(4, i)], es[at(5, i)])
+
+
+@hot
 def _finite_sum12(x):
     """Whether the 12-tuple x is finite, from the finiteness of its sum: a NaN or an infinity
     in x makes the sum NaN or infinite. (A sum of finite values that overflows reads as not
@@ -182,16 +192,16 @@ def _finite_sum12(x):
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
-def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wind_rngs,
+def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wind_pcg,
            wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, M, FX, FU, FI, CMD, WIND, r, Y, S,
-           U, E, INT, W, WS, active, CS0, Q, F):
+           U, E, INT, W, WS, active, CS0, Q, F, EW):
     """The lock-step loop of `run_lanes`, with its scratch arrays passed in by it and borrowed
     (`quadctl._jit.borrow`): structure of arrays, column l of X, XN (state), CMD (the plant's
     command), WIND, Y (measurement), S (sensor state), U (controller output), E (noise), INT,
     W, WS, CS (controller internals, work and state, wind state), M (metrics), FX, FU, FI (the
     final row) for lane l, each with LANES columns (CS0: the controller states before the step;
-    Q: the queues of a computation delay; F: per-lane flags of the step); entry l of st, rw,
-    active (whether lane l still runs).
+    Q: the queues of a computation delay; F: per-lane flags of the step; EW: the wind's
+    normals); entry l of st, rw, active (whether lane l still runs).
 
     Every stage that is a few operations per lane is one loop over all the lanes, written on
     the flat views (`quadctl._jit.lane`) and on rows (`quadctl._jit.column`) of the same
@@ -203,7 +213,7 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     X = borrow(X)
     XN = borrow(XN)
     pcg = borrow(pcg)
-    wind_rngs = borrow(wind_rngs)
+    wind_pcg = borrow(wind_pcg)
     plant_p = borrow(plant_p)
     waypoints = borrow(waypoints)
     knots = borrow(knots)
@@ -232,6 +242,7 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     CS0 = borrow(CS0)
     Q = borrow(Q)
     F = borrow(F)
+    EW = borrow(EW)
     xs = flat(X)
     xn = flat(XN)
     ys = flat(Y)
@@ -250,6 +261,9 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     # the step's status, the lane keeps its row, the lane has a non-finite result, its new state
     # is finite, the largest rotor force and whether a limit clipped.
     fs = flat(F)
+    ews = flat(EW)
+    wss = flat(WS)
+    winds = flat(WIND)
     for lane in range(n, LANES):
         active[lane] = False
     n_cs = CS.shape[0]
@@ -268,12 +282,20 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     # them (an array could alias the arrays the loops write), which lets LLVM vectorise them.
     sim_t = fixed_tuple(sim_p, N_SIM_PARAMS)
     sensor_t = fixed_tuple(sensor_p, N_SENSOR_PARAMS)
+    windy = sim_p[SP_WIND] != 0.0
+    wind_t = fixed_tuple(wind_p, N_WIND_PARAMS)
+    turbulent = windy and wind_t[WP_TURB] != 0.0
     for lane in range(n):
+        active[lane] = True
         metrics_init(M[:, lane])
-        if sim_p[SP_WIND] != 0.0:
-            wind_init(wind_rngs[lane], wind_p, WS[:, lane])
         if n_delay != 0:
             delay_init(Q[:, lane], sim_p)
+    if windy:
+        # The Dryden filters' initial states (`wind_init`), from each lane's own wind stream.
+        if turbulent:
+            normals_block(wind_pcg, active, EW, 6, n)
+        for i in range(n):
+            wind_init_row(wind_t, wss, column(i, True), _normals6(ews, i))
     n_active = n
     k_last = 0
     for k in range(n_ctrl + 1):
@@ -305,9 +327,7 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
                 sensor_init_row(plant_config_lane(plant_key, X, xs, i, plant_p), ss,
                                 column(i, True))
         for i in range(n):
-            measure_row(plant_config_lane(plant_key, X, xs, i, plant_p),
-                        (es[at(0, i)], es[at(1, i)], es[at(2, i)], es[at(3, i)],
-                         es[at(4, i)], es[at(5, i)]),
+            measure_row(plant_config_lane(plant_key, X, xs, i, plant_p), _normals6(es, i),
                         sensor_t, ss, ys, column(i, True), first)
         if sim_p[SP_FULL] != 0.0:
             for lane in range(n):
@@ -342,13 +362,19 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
             for lane in range(n):
                 if active[lane]:
                     delay_command(k, U[:, lane], Q[:, lane], n_delay)
-        if sim_p[SP_WIND] != 0.0:
-            for lane in range(n):
-                if active[lane]:
-                    wind = draw_wind(k, wind_rngs[lane], wind_p, WS[:, lane], sim_p)
-                    WIND[0, lane] = wind[0]
-                    WIND[1, lane] = wind[1]
-                    WIND[2, lane] = wind[2]
+        if windy:
+            # The wind over the period (`kernel.draw_wind`, in lanes): the gust's shape once,
+            # each running lane's six normals from its own wind stream, the Dryden filters.
+            if turbulent:
+                normals_block(wind_pcg, active, EW, 6, n)
+            tw = k * (sim_p[SP_NSUB] * sim_p[SP_DT])
+            g = (gust_shape(tw, wind_t[WP_GUST_T0], wind_t[WP_GUST_D])
+                 if wind_t[WP_GUST] != 0.0 else 0.0)
+            for i in range(n):
+                w = wind_step_row(g, wind_t, wss, column(i, active[i]), _normals6(ews, i))
+                winds[at(0, i)] = w[0]
+                winds[at(1, i)] = w[1]
+                winds[at(2, i)] = w[2]
         plant_actuate_lanes(plant_key, output, X, U, CMD, plant_p, F[F_FMAX], F[F_SAT], active,
                             n)
         bad = 0

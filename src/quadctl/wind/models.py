@@ -42,7 +42,7 @@ import scipy.linalg
 from numba import njit
 from pydantic import ConfigDict, Field, field_validator
 
-from quadctl._jit import ERROR_MODEL, hot
+from quadctl._jit import ERROR_MODEL, get, hot, put, single
 from quadctl._params import Params
 
 WIND_KINDS = ("none", "constant", "dryden", "gust")
@@ -58,6 +58,7 @@ WP_AXIS = 10       # per axis (x, y, z) a block of WP_AXIS_SIZE from p[10 + 12 a
 WP_AXIS_SIZE = 12  #   Ad (2x2 row-major, 4), chol Qd (l11, l21, l22), output c (2),
 N_WIND_PARAMS = 46  #   chol of the stationary covariance (s11, s21, s22)
 N_WIND_STATE = 6   # filter states, two per axis
+WIND_SPAWN_KEY = 1  # a run's wind stream: SeedSequence(seed, spawn_key=(1,)) (sim.engine)
 
 # Offsets inside an axis block.
 _AD = 0
@@ -237,19 +238,33 @@ def wind_init(rng, p, s):
     """Initial filter state s (N_WIND_STATE) of the Dryden turbulence, drawn from its
     stationary distribution (two standard normals per axis, x then y then z, from the
     Generator `rng`); zero, and nothing drawn, when there is no turbulence."""
-    for i in range(N_WIND_STATE):
-        s[i] = 0.0
-    if p[WP_TURB] != 0.0:
-        for axis in range(3):
-            a = WP_AXIS + WP_AXIS_SIZE * axis
-            n1 = rng.standard_normal()
-            n2 = rng.standard_normal()
-            s[2 * axis] = p[a + _LP] * n1
-            s[2 * axis + 1] = p[a + _LP + 1] * n1 + p[a + _LP + 2] * n2
+    e = _draw6(rng) if p[WP_TURB] != 0.0 else _ZERO6
+    wind_init_row(p, s, single(), e)
 
 
 @hot
-def _gust(t, t0, d):
+def wind_init_row(p, s, row, e):
+    """`wind_init` on a row of the filter states (`quadctl._jit`: a lane's column in the lane
+    engine), from the six standard normals e (axis x's two, then y's, then z's) that
+    `wind_init` draws; p may be the parameters' tuple."""
+    for i in range(N_WIND_STATE):
+        put(s, row, i, 0.0)
+    if p[WP_TURB] != 0.0:
+        _axis_init(p, 0, s, row, e[0], e[1])
+        _axis_init(p, 1, s, row, e[2], e[3])
+        _axis_init(p, 2, s, row, e[4], e[5])
+
+
+@hot
+def _axis_init(p, axis, s, row, n1, n2):
+    """x = chol(P) (n1, n2): one axis's state from the filter's stationary covariance P."""
+    a = WP_AXIS + WP_AXIS_SIZE * axis
+    put(s, row, 2 * axis, p[a + _LP] * n1)
+    put(s, row, 2 * axis + 1, p[a + _LP + 1] * n1 + p[a + _LP + 2] * n2)
+
+
+@hot
+def gust_shape(t, t0, d):
     """Shape (1 - cos(2 pi (t - t0) / d)) / 2 of the 1-cosine gust; zero outside [t0, t0 + d]."""
     if t < t0 or t > t0 + d:
         return 0.0
@@ -261,41 +276,65 @@ def wind_step(t, rng, p, s):
     """The wind (wx, wy, wz) [m/s] (world) to hold over the control period that starts at t,
     then the Dryden filter state s advanced by one period (two standard normals per axis from
     `rng`; none drawn without turbulence). Nothing is allocated."""
+    e = _draw6(rng) if p[WP_TURB] != 0.0 else _ZERO6
+    g = gust_shape(t, p[WP_GUST_T0], p[WP_GUST_D]) if p[WP_GUST] != 0.0 else 0.0
+    return wind_step_row(g, p, s, single(), e)
+
+
+@hot
+def wind_step_row(g, p, s, row, e):
+    """`wind_step` on a row of the filter states (`quadctl._jit`), given the gust's shape g at
+    the period's start (`gust_shape`; the same for every lane of a group) and the six standard
+    normals e that `wind_step` draws (axis x's two, then y's, then z's). Branches only on the
+    parameters: in a lane loop over a tuple p they are the same for every lane."""
     wx = p[WP_MEAN]
     wy = p[WP_MEAN + 1]
     wz = p[WP_MEAN + 2]
     if p[WP_GUST] != 0.0:
-        g = _gust(t, p[WP_GUST_T0], p[WP_GUST_D])
         wx += g * p[WP_GUST_A]
         wy += g * p[WP_GUST_A + 1]
         wz += g * p[WP_GUST_A + 2]
     if p[WP_TURB] != 0.0:
-        wx += _axis_output(p, 0, s)
-        wy += _axis_output(p, 1, s)
-        wz += _axis_output(p, 2, s)
-        for axis in range(3):
-            _axis_advance(rng, p, axis, s)
+        wx += _axis_output(p, 0, s, row)
+        wy += _axis_output(p, 1, s, row)
+        wz += _axis_output(p, 2, s, row)
+        _axis_advance(p, 0, s, row, e[0], e[1])
+        _axis_advance(p, 1, s, row, e[2], e[3])
+        _axis_advance(p, 2, s, row, e[4], e[5])
     return (wx, wy, wz)
 
 
-@hot
-def _axis_output(p, axis, s):
-    """Turbulence y = c x of one axis."""
-    a = WP_AXIS + WP_AXIS_SIZE * axis
-    return p[a + _C] * s[2 * axis] + p[a + _C + 1] * s[2 * axis + 1]
+_ZERO6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @hot
-def _axis_advance(rng, p, axis, s):
-    """x <- Ad x + chol(Qd) (n1, n2) for one axis."""
-    a = WP_AXIS + WP_AXIS_SIZE * axis
-    x1 = s[2 * axis]
-    x2 = s[2 * axis + 1]
+def _draw6(rng):
+    """Six standard normals from `rng`, in order (a tuple: evaluated left to right)."""
+    n0 = rng.standard_normal()
     n1 = rng.standard_normal()
     n2 = rng.standard_normal()
-    s[2 * axis] = p[a + _AD] * x1 + p[a + _AD + 1] * x2 + p[a + _LQ] * n1
-    s[2 * axis + 1] = (p[a + _AD + 2] * x1 + p[a + _AD + 3] * x2 + p[a + _LQ + 1] * n1
-                       + p[a + _LQ + 2] * n2)
+    n3 = rng.standard_normal()
+    n4 = rng.standard_normal()
+    n5 = rng.standard_normal()
+    return (n0, n1, n2, n3, n4, n5)
+
+
+@hot
+def _axis_output(p, axis, s, row):
+    """Turbulence y = c x of one axis."""
+    a = WP_AXIS + WP_AXIS_SIZE * axis
+    return p[a + _C] * get(s, row, 2 * axis) + p[a + _C + 1] * get(s, row, 2 * axis + 1)
+
+
+@hot
+def _axis_advance(p, axis, s, row, n1, n2):
+    """x <- Ad x + chol(Qd) (n1, n2) for one axis."""
+    a = WP_AXIS + WP_AXIS_SIZE * axis
+    x1 = get(s, row, 2 * axis)
+    x2 = get(s, row, 2 * axis + 1)
+    put(s, row, 2 * axis, p[a + _AD] * x1 + p[a + _AD + 1] * x2 + p[a + _LQ] * n1)
+    put(s, row, 2 * axis + 1, p[a + _AD + 2] * x1 + p[a + _AD + 3] * x2 + p[a + _LQ + 1] * n1
+        + p[a + _LQ + 2] * n2)
 
 
 @njit(cache=True, error_model=ERROR_MODEL)

@@ -26,9 +26,11 @@ body rates [rad/s], rotor speeds w1..w4 [rad/s]; index constants `X_POS`, `X_VEL
 
 The compiled functions take the flat parameter vector of `RigidBodyParams.to_array` (index
 constants ``RB_*``) and return tuples, so that the compiled loop keeps the state in registers.
-Those that take the parameter array are ``quadctl._jit.hot`` (inlined into their caller at
-numba's IR level); the scalar-only helpers, and `rb_derivative_outlined` that the RK4 stages
-call, are compiled on their own (see there).
+Those that take the parameter array, and the vector field's helpers, are ``quadctl._jit.hot``
+(inlined into their caller at numba's IR level); `rb_derivative_outlined`, which the scalar RK4
+stages call, and the allocation's `_yaw_window` are compiled on their own (see there). The lane
+engine's form of the RK4 step, `rb_rk4_step_lanes`, is the same formula with the vector field
+inlined, for a loop over lanes that LLVM vectorises.
 """
 
 from __future__ import annotations
@@ -36,8 +38,10 @@ from __future__ import annotations
 import math
 from typing import Annotated
 
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from quadctl._jit import ERROR_MODEL, hot
@@ -102,8 +106,39 @@ X_LAYOUT = ((_S, _S, 0.0), (_S, -_S, 0.0), (-_S, -_S, 0.0), (-_S, _S, 0.0))
 
 # Scalar-only kernels (no array arguments, so no reference counting) are compiled on their own
 # and left to LLVM to inline: numba's IR-level inlining (`hot`) of the large vector field into
-# each RK4 stage costs many seconds of compile time for no speed gain.
+# each RK4 stage costs many seconds of compile time for no speed gain. The vector field's own
+# small helpers are `hot` all the same: the lane form of the RK4 (`rb_rk4_step_lanes`) inlines
+# the vector field into its loop over lanes, and a helper that LLVM has not inlined by the time
+# it vectorises (a call, or a tuple returned through memory) keeps the loop scalar.
 scalar = njit(cache=True, error_model=ERROR_MODEL)
+
+
+def _select_py(c, a, b):
+    return a if c else b
+
+
+@intrinsic
+def _select_ir(typingctx, c, a, b):
+    """`a if c else b` for a bool c and floats a, b, as one LLVM ``select`` of the two values.
+
+    Written as a conditional expression, the arms of a switch stay a branch: LLVM sinks the
+    arithmetic that only one arm uses into that arm, and the branch it then keeps (too much
+    to speculate) stops the vectorisation of a lane loop (`rb_rk4_step_lanes`). A select
+    gives the same value, both arms having been computed."""
+    if not (isinstance(c, types.Boolean) and isinstance(a, types.Float)
+            and isinstance(b, types.Float)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        x = context.cast(builder, args[1], sig.args[1], types.float64)
+        y = context.cast(builder, args[2], sig.args[2], types.float64)
+        return builder.select(args[0], x, y)
+
+    return types.float64(c, a, b), codegen
+
+
+# select(c, a, b): `a if c else b` without a branch; under NUMBA_DISABLE_JIT, the expression.
+select = _select_py if numba.config.DISABLE_JIT else _select_ir
 
 # An allocation matrix whose condition number exceeds this is singular for our purposes.
 _ALLOC_MAX_COND = 1e10
@@ -338,7 +373,7 @@ class RigidBodyParams(Params):
 # --- kinematics -----------------------------------------------------------------------------
 
 
-@scalar
+@hot
 def rotation(qw, qx, qy, qz):
     """Rotation matrix R(q) (body -> world) of the quaternion q, row-major 9-tuple.
 
@@ -352,7 +387,7 @@ def rotation(qw, qx, qy, qz):
             s * (qx * qz - qw * qy), s * (qy * qz + qw * qx), 1.0 - s * (qx * qx + qy * qy))
 
 
-@scalar
+@hot
 def quat_derivative(qw, qx, qy, qz, wx, wy, wz):
     """q' = q (x) (0, omega) / 2 for the body rates omega (Hamilton product), as (qw', qx',
     qy', qz'). RotorPy's ``quat_dot`` is the same map on its scalar-last quaternion ("Quaternions
@@ -457,7 +492,7 @@ def initial_state(position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), euler=(0.0
 # --- the vector field -----------------------------------------------------------------------
 
 
-@scalar
+@hot
 def _rotor_wrench(rx, ry, rz, d, w, ax, ay, az, wx, wy, wz, k_eta, k_m, k_d, k_z, k_h, k_flap,
                   aero):
     """Force (fx, fy, fz) [N] and moment about the centre of mass (mx, my, mz) [N m] of the
@@ -475,26 +510,28 @@ def _rotor_wrench(rx, ry, rz, d, w, ax, ay, az, wx, wy, wz, k_eta, k_m, k_d, k_z
     vx = ax + (wy * rz - wz * ry)
     vy = ay + (wz * rx - wx * rz)
     vz = az + (wx * ry - wy * rx)
-    fx = 0.0
-    fy = 0.0
-    fz = k_eta * w * w
-    flap_x = 0.0
-    flap_y = 0.0
-    if aero:
-        fx = -w * k_d * vx
-        fy = -w * k_d * vy
-        fz += k_h * (vx * vx + vy * vy) - w * k_z * vz
-        flap_x = -k_flap * w * vy
-        flap_y = k_flap * w * vx
+    # The aerodynamic terms are computed either way and selected by `aero` (`select`: the
+    # values of an `if aero:` block, without its branch, so that the lane loop of
+    # `rb_rk4_step_lanes` vectorises).
+    thrust = k_eta * w * w
+    fx = select(aero, -w * k_d * vx, 0.0)
+    fy = select(aero, -w * k_d * vy, 0.0)
+    fz = select(aero, thrust + (k_h * (vx * vx + vy * vy) - w * k_z * vz), thrust)
+    flap_x = select(aero, -k_flap * w * vy, 0.0)
+    flap_y = select(aero, k_flap * w * vx, 0.0)
     mx = ry * fz - rz * fy + flap_x
     my = rz * fx - rx * fz + flap_y
     mz = rx * fy - ry * fx + d * k_m * w * w
     return (fx, fy, fz, mx, my, mz)
 
 
-@scalar
+@hot
 def _clip(value, lo, hi):
-    return min(max(value, lo), hi)
+    """min(max(value, lo), hi), written out as numba's min and max compute it (`max(a, b)` is
+    b if b > a else a, `min(a, b)` b if b < a else a; NaN stays NaN): the same bits, but as
+    two selects, where the builtins are calls that keep a lane loop from vectorising."""
+    above = lo if lo > value else value
+    return hi if hi < above else above
 
 
 @hot
@@ -543,17 +580,16 @@ def rb_derivative(x, w_cmd, wind, p):
     Mx = f1[3] + f2[3] + f3[3] + f4[3]
     My = f1[4] + f2[4] + f3[4] + f4[4]
     Mz = f1[5] + f2[5] + f3[5] + f4[5]
-    if aero:
-        # Parasitic drag at the centre of mass.
-        speed = math.sqrt(ax * ax + ay * ay + az * az)
-        Fx -= speed * p[RB_CDX] * ax
-        Fy -= speed * p[RB_CDY] * ay
-        Fz -= speed * p[RB_CDZ] * az
+    # Parasitic drag at the centre of mass (with aerodynamics). The switches select between
+    # values computed either way, as in `_rotor_wrench`.
+    speed = math.sqrt(ax * ax + ay * ay + az * az)
+    Fx = select(aero, Fx - speed * p[RB_CDX] * ax, Fx)
+    Fy = select(aero, Fy - speed * p[RB_CDY] * ay, Fy)
+    Fz = select(aero, Fz - speed * p[RB_CDZ] * az, Fz)
     # Newton: v' = R F_b / m - g e3 (+ g_r e3).
     inv_m = 1.0 / p[RB_MASS]
     gz = -p[RB_G]
-    if p[RB_GE] != 0.0:
-        gz += ground_effect(x[2], p[RB_A], p[RB_ZCG], p[RB_Z0])
+    gz = select(p[RB_GE] != 0.0, gz + ground_effect(x[2], p[RB_A], p[RB_ZCG], p[RB_Z0]), gz)
     dvx = (R11 * Fx + R12 * Fy + R13 * Fz) * inv_m
     dvy = (R21 * Fx + R22 * Fy + R23 * Fz) * inv_m
     dvz = (R31 * Fx + R32 * Fy + R33 * Fz) * inv_m + gz
@@ -591,7 +627,7 @@ def as_state(x):
             x[13], x[14], x[15], x[16])
 
 
-@scalar
+@hot
 def _axpy17(x, a, k):
     """x + a k on 17-tuples."""
     return (x[0] + a * k[0], x[1] + a * k[1], x[2] + a * k[2], x[3] + a * k[3],
@@ -601,10 +637,44 @@ def _axpy17(x, a, k):
             x[16] + a * k[16])
 
 
-@scalar
-def _rk4_comb(x, i, c, k1, k2, k3, k4):
-    """Component i of x + c (k1 + 2 k2 + 2 k3 + k4)."""
-    return x[i] + c * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+@hot
+def _rk4_sum17(x, c, k1, k2, k3, k4):
+    """x + c (k1 + 2 k2 + 2 k3 + k4) on 17-tuples (constant indices: no `switch` in a lane
+    loop)."""
+    return (x[0] + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            x[1] + c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            x[2] + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            x[3] + c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            x[4] + c * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            x[5] + c * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+            x[6] + c * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+            x[7] + c * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+            x[8] + c * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+            x[9] + c * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+            x[10] + c * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+            x[11] + c * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
+            x[12] + c * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12]),
+            x[13] + c * (k1[13] + 2.0 * k2[13] + 2.0 * k3[13] + k4[13]),
+            x[14] + c * (k1[14] + 2.0 * k2[14] + 2.0 * k3[14] + k4[14]),
+            x[15] + c * (k1[15] + 2.0 * k2[15] + 2.0 * k3[15] + k4[15]),
+            x[16] + c * (k1[16] + 2.0 * k2[16] + 2.0 * k3[16] + k4[16]))
+
+
+@hot
+def _rb_rk4(f, x, w_cmd, wind, p, h):
+    """One classic RK4 step of the vector field `f` (`rb_derivative` or its outlined form) over
+    h with w_cmd and wind held, then q divided by its norm: the formula of `rb_rk4_step` and
+    `rb_rk4_step_lanes`, written once, so that both give the same bits (x, w_cmd, wind are
+    tuples)."""
+    a = 0.5 * h
+    k1 = f(x, w_cmd, wind, p)
+    k2 = f(_axpy17(x, a, k1), w_cmd, wind, p)
+    k3 = f(_axpy17(x, a, k2), w_cmd, wind, p)
+    k4 = f(_axpy17(x, h, k3), w_cmd, wind, p)
+    y = _rk4_sum17(x, h / 6.0, k1, k2, k3, k4)
+    n = 1.0 / math.sqrt(y[6] * y[6] + y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
+    return (y[0], y[1], y[2], y[3], y[4], y[5], y[6] * n, y[7] * n, y[8] * n, y[9] * n,
+            y[10], y[11], y[12], y[13], y[14], y[15], y[16])
 
 
 @hot
@@ -616,31 +686,38 @@ def rb_rk4_step(x, w_cmd, wind, p, h):
     After the step the quaternion is divided by its norm (RK4 keeps |q| = 1 only to O(h^5) per
     step, while the exact flow keeps it exactly); RotorPy's ``Multirotor.step`` renormalises
     after each integration step the same way. The division changes q by the step's own error
-    order, so the step remains fourth order (tested).
+    order, so the step remains fourth order (tested). The lane engine evaluates the same
+    formula (`_rb_rk4`) in SIMD lanes (`rb_rk4_step_lanes`).
     """
     # Tuples throughout: one compiled specialisation of the derivative, state in registers.
-    x = as_state(x)
-    w_cmd = (w_cmd[0], w_cmd[1], w_cmd[2], w_cmd[3])
-    wind = (wind[0], wind[1], wind[2])
-    a = 0.5 * h
-    k1 = rb_derivative_outlined(x, w_cmd, wind, p)
-    k2 = rb_derivative_outlined(_axpy17(x, a, k1), w_cmd, wind, p)
-    k3 = rb_derivative_outlined(_axpy17(x, a, k2), w_cmd, wind, p)
-    k4 = rb_derivative_outlined(_axpy17(x, h, k3), w_cmd, wind, p)
-    c = h / 6.0
-    qw = _rk4_comb(x, 6, c, k1, k2, k3, k4)
-    qx = _rk4_comb(x, 7, c, k1, k2, k3, k4)
-    qy = _rk4_comb(x, 8, c, k1, k2, k3, k4)
-    qz = _rk4_comb(x, 9, c, k1, k2, k3, k4)
-    n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    return (_rk4_comb(x, 0, c, k1, k2, k3, k4), _rk4_comb(x, 1, c, k1, k2, k3, k4),
-            _rk4_comb(x, 2, c, k1, k2, k3, k4), _rk4_comb(x, 3, c, k1, k2, k3, k4),
-            _rk4_comb(x, 4, c, k1, k2, k3, k4), _rk4_comb(x, 5, c, k1, k2, k3, k4),
-            qw * n, qx * n, qy * n, qz * n,
-            _rk4_comb(x, 10, c, k1, k2, k3, k4), _rk4_comb(x, 11, c, k1, k2, k3, k4),
-            _rk4_comb(x, 12, c, k1, k2, k3, k4), _rk4_comb(x, 13, c, k1, k2, k3, k4),
-            _rk4_comb(x, 14, c, k1, k2, k3, k4), _rk4_comb(x, 15, c, k1, k2, k3, k4),
-            _rk4_comb(x, 16, c, k1, k2, k3, k4))
+    return _rb_rk4(rb_derivative_outlined, as_state(x), (w_cmd[0], w_cmd[1], w_cmd[2], w_cmd[3]),
+                   (wind[0], wind[1], wind[2]), p, h)
+
+
+@hot
+def rb_field_params(p):
+    """Entries 0..RB_ZCG of the parameter vector p (all that `rb_derivative` reads) as a tuple,
+    for `rb_rk4_step_lanes`: values a lane loop knows not to change (an array might alias the
+    states it stores), read once per call with constant indices (`quadctl._jit.fixed_tuple`
+    builds its tuple in a loop that copies it whole at each entry: ~5 us for 90 entries)."""
+    return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11],
+            p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19], p[20], p[21], p[22],
+            p[23], p[24], p[25], p[26], p[27], p[28], p[29], p[30], p[31], p[32], p[33],
+            p[34], p[35], p[36], p[37], p[38], p[39], p[40], p[41], p[42], p[43], p[44],
+            p[45], p[46], p[47], p[48], p[49], p[50], p[51], p[52], p[53])
+
+
+@hot
+def rb_rk4_step_lanes(x, w_cmd, wind, p, h):
+    """`rb_rk4_step` for a loop over lanes that LLVM vectorises (`quadctl.sim.lanes`): the same
+    formula (`_rb_rk4`) with the vector field `rb_derivative` inlined into each stage (a call
+    inside the loop would keep it scalar). x, w_cmd, wind are tuples; p is the parameter vector
+    as a tuple (`rb_field_params`), so that its switches (aerodynamics, ground effect) are
+    values the loop knows not to change, and the loop needs no overlap checks against it. The
+    vector field has no libm call, and its per-lane choices (the motor command's clip, the
+    ground effect's range) are selects: every lane gets `rb_rk4_step`'s bits, with no
+    fall-back."""
+    return _rb_rk4(rb_derivative, x, w_cmd, wind, p, h)
 
 
 # --- the actuator chain ---------------------------------------------------------------------

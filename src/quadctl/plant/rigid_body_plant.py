@@ -28,15 +28,16 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import model_validator
 
-from quadctl._jit import hot
+from quadctl._jit import flat, hot
+from quadctl._jit import lane as at
 from quadctl.plant.interface import Plant, register_plant
 from quadctl.plant.model import ground_effect
 from quadctl.plant.params import ModelParams
 from quadctl.plant.rigid_body import (
     N_RB_PARAMS, RB_A, RB_FMAX, RB_FMIN, RB_GE, RB_Z0, RB_ZCG, RigidBodyParams, as_state,
     initial_state,
-    paper_input_to_wrench, paper_state, rb_rk4_step, saturate_thrusts, thrusts_to_speeds,
-    thrusts_to_wrench,
+    paper_input_to_wrench, paper_state, rb_field_params, rb_rk4_step, rb_rk4_step_lanes,
+    saturate_thrusts, thrusts_to_speeds, thrusts_to_wrench,
 )
 from quadctl.plant.vehicles import PRESET_NAMES, preset
 
@@ -176,6 +177,54 @@ def rb_advance(t, x, cmd, wind, p, h):
 
 
 @hot
+def _lane17(xs, i):
+    """The 17-state of lane i from the flat view xs of a lane group's states (constant
+    indices, so that a lane loop reading it vectorises)."""
+    return (xs[at(0, i)], xs[at(1, i)], xs[at(2, i)], xs[at(3, i)], xs[at(4, i)], xs[at(5, i)],
+            xs[at(6, i)], xs[at(7, i)], xs[at(8, i)], xs[at(9, i)], xs[at(10, i)],
+            xs[at(11, i)], xs[at(12, i)], xs[at(13, i)], xs[at(14, i)], xs[at(15, i)],
+            xs[at(16, i)])
+
+
+@hot
+def rb_advance_lanes(t, X, XN, CMD, WIND, p, h, n):
+    """`rb_advance` for lanes 0..n-1 (`quadctl.plant.interface`): one loop over the lanes whose
+    body, `rb_rk4_step_lanes` (the RK4 of `rb_rk4_step` with the vector field inlined), LLVM
+    compiles to SIMD instructions. The arrays are read through flat views with the constant
+    row length LANES (`quadctl._jit.lane`), the parameters as a tuple taken before the loop
+    (`rb_field_params`; docs/engine.md). Every lane gets `rb_advance`'s bits: the step has no
+    libm call and no per-lane branch, so no lane needs the engine's scalar fall-back (a
+    non-finite state, command or wind gives a non-finite result, which the engine recomputes
+    to the same non-finite state)."""
+    xs = flat(X)
+    xn = flat(XN)
+    cs = flat(CMD)
+    ws = flat(WIND)
+    pt = rb_field_params(p)
+    for i in range(n):
+        y = rb_rk4_step_lanes(_lane17(xs, i),
+                              (cs[at(0, i)], cs[at(1, i)], cs[at(2, i)], cs[at(3, i)]),
+                              (ws[at(0, i)], ws[at(1, i)], ws[at(2, i)]), pt, h)
+        xn[at(0, i)] = y[0]
+        xn[at(1, i)] = y[1]
+        xn[at(2, i)] = y[2]
+        xn[at(3, i)] = y[3]
+        xn[at(4, i)] = y[4]
+        xn[at(5, i)] = y[5]
+        xn[at(6, i)] = y[6]
+        xn[at(7, i)] = y[7]
+        xn[at(8, i)] = y[8]
+        xn[at(9, i)] = y[9]
+        xn[at(10, i)] = y[10]
+        xn[at(11, i)] = y[11]
+        xn[at(12, i)] = y[12]
+        xn[at(13, i)] = y[13]
+        xn[at(14, i)] = y[14]
+        xn[at(15, i)] = y[15]
+        xn[at(16, i)] = y[16]
+
+
+@hot
 def rb_realised(u, cmd, p):
     s = RBX_SCALE
     return (u[0] * p[s], u[1] * p[s + 1], u[2] * p[s + 2], u[3] * p[s + 3])
@@ -205,6 +254,7 @@ RigidBodyPlant.actuate = rb_actuate
 RigidBodyPlant.actuate_wrench = rb_actuate_wrench
 RigidBodyPlant.actuate_thrusts = rb_actuate_thrusts
 RigidBodyPlant.advance = rb_advance
+RigidBodyPlant.advance_lanes = rb_advance_lanes
 RigidBodyPlant.realised = rb_realised
 RigidBodyPlant.ground = rb_ground
 RigidBodyPlant.extras = rb_extras

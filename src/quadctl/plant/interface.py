@@ -60,6 +60,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
+from quadctl._jit import LANES, lane12
 from quadctl._params import Params
 from quadctl.control.interface import KernelKey
 
@@ -187,6 +188,28 @@ def plant_config_lane(key, X, xs, i, p):
     if cls.config_lanes is not None:
         return cls.config_lanes(xs, i, p)
     return cls.config(cls.state(X[:, i]), p)
+
+
+def plant_configs_fill(key, X, CF, p, n):
+    """For a plant without `config_lanes`: the configurations of lanes 0..n-1 of X (its
+    `config`, lane by lane) into the columns of CF (12, LANES), once per control step, for the
+    stages that read them (`plant_config_at`); nothing for a plant with `config_lanes`."""
+    cls = _plant(key)
+    if cls.config_lanes is not None:
+        return
+    for i in range(n):
+        c = cls.config(cls.state(X[:, i]), p)
+        for j in range(12):
+            CF[j, i] = c[j]
+
+
+def plant_config_at(key, xs, cfs, i, p):
+    """The configuration of lane i this step: the plant's `config_lanes` of the states' flat
+    view xs, or the column `plant_configs_fill` put into CF (flat view cfs)."""
+    cls = _plant(key)
+    if cls.config_lanes is not None:
+        return cls.config_lanes(xs, i, p)
+    return tuple(cfs[j * LANES + i] for j in range(12))
 
 
 def plant_actuate_lanes(key, output, X, U, CMD, p, FM, SAT, active, n):
@@ -326,6 +349,53 @@ def _ol_config_lane(key, X, xs, i, p):
     def impl_by_lane(key, X, xs, i, p):
         return config(state(X[:, i]), p)
     return impl_by_lane
+
+
+@overload(plant_configs_fill)
+def _ol_configs_fill(key, X, CF, p, n):
+    cls = _literal_plant(key)
+    if cls is None:
+        return None
+    if cls.config_lanes is not None:
+        def none(key, X, CF, p, n):
+            return None
+        return none
+    state = cls.state
+    config = cls.config
+
+    def impl(key, X, CF, p, n):
+        for i in range(n):
+            c = config(state(X[:, i]), p)
+            CF[0, i] = c[0]
+            CF[1, i] = c[1]
+            CF[2, i] = c[2]
+            CF[3, i] = c[3]
+            CF[4, i] = c[4]
+            CF[5, i] = c[5]
+            CF[6, i] = c[6]
+            CF[7, i] = c[7]
+            CF[8, i] = c[8]
+            CF[9, i] = c[9]
+            CF[10, i] = c[10]
+            CF[11, i] = c[11]
+    return impl
+
+
+@overload(plant_config_at)
+def _ol_config_at(key, xs, cfs, i, p):
+    cls = _literal_plant(key)
+    if cls is None:
+        return None
+    if cls.config_lanes is not None:
+        f = cls.config_lanes
+
+        def impl(key, xs, cfs, i, p):
+            return f(xs, i, p)
+        return impl
+
+    def impl_filled(key, xs, cfs, i, p):
+        return lane12(cfs, i)
+    return impl_filled
 
 
 @overload(plant_actuate_lanes)

@@ -32,7 +32,8 @@ from quadctl._jit import lane as at
 from quadctl.control.interface import N_Y
 from quadctl.control.registry import controller_for_key
 from quadctl.plant.interface import (
-    plant_actuate_lanes, plant_advance, plant_advance_lanes, plant_config_lane, plant_ground,
+    plant_actuate_lanes, plant_advance, plant_advance_lanes, plant_config_at, plant_configs_fill,
+    plant_ground,
     plant_realised, plant_state,
 )
 from quadctl.reference.smoothstep import N_REF, reference_at
@@ -123,7 +124,7 @@ def run_lanes(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
            np.zeros((N_WIND_STATE, LANES)), np.ones(LANES, dtype=np.bool_),
            np.zeros((ctrl_s0.size, LANES)),
            np.zeros((4 * max(int(sim_p[SP_DELAY]), 1), LANES)), np.zeros((N_F, LANES)),
-           np.zeros((6, LANES)))
+           np.zeros((6, LANES)), np.zeros((12, LANES)))
     status[:n] = st
     rows[:n] = rw
     metrics[:n] = M[:, :n].T
@@ -194,14 +195,15 @@ def _finite_sum12(x):
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
 def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wind_pcg,
            wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, M, FX, FU, FI, CMD, WIND, r, Y, S,
-           U, E, INT, W, WS, active, CS0, Q, F, EW):
+           U, E, INT, W, WS, active, CS0, Q, F, EW, CF):
     """The lock-step loop of `run_lanes`, with its scratch arrays passed in by it and borrowed
     (`quadctl._jit.borrow`): structure of arrays, column l of X, XN (state), CMD (the plant's
     command), WIND, Y (measurement), S (sensor state), U (controller output), E (noise), INT,
     W, WS, CS (controller internals, work and state, wind state), M (metrics), FX, FU, FI (the
     final row) for lane l, each with LANES columns (CS0: the controller states before the step;
     Q: the queues of a computation delay; F: per-lane flags of the step; EW: the wind's
-    normals); entry l of st, rw, active (whether lane l still runs).
+    normals; CF: the configurations, for a plant without `config_lanes`); entry l of st, rw,
+    active (whether lane l still runs).
 
     Every stage that is a few operations per lane is one loop over all the lanes, written on
     the flat views (`quadctl._jit.lane`) and on rows (`quadctl._jit.column`) of the same
@@ -262,6 +264,8 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     # is finite, the largest rotor force and whether a limit clipped.
     fs = flat(F)
     ews = flat(EW)
+    CF = borrow(CF)
+    cfs = flat(CF)
     wss = flat(WS)
     winds = flat(WIND)
     for lane in range(n, LANES):
@@ -301,11 +305,15 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     for k in range(n_ctrl + 1):
         t = k * Tc
         reference_at(t, waypoints, knots, psi_d, r)
+        # The lanes' configurations (the paper's 12-state of each plant state), once per step
+        # for a plant that has no lane form of its `config` (the rigid body: atan2, asin), for
+        # the three stages below that read them.
+        plant_configs_fill(plant_key, X, CF, plant_p, n)
         # The termination check (in lanes), the noise of the lanes that go on (each from its own
         # stream), the measurement (in lanes).
         ending = 0
         for i in range(n):
-            status = terminate(plant_config_lane(plant_key, X, xs, i, plant_p), r, sim_t)
+            status = terminate(plant_config_at(plant_key, xs, cfs, i, plant_p), r, sim_t)
             fs[at(F_STATUS, i)] = status
             ending += 1 if active[i] and status != STATUS_COMPLETED else 0
         if ending != 0:
@@ -324,10 +332,10 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
         first = k == 0
         if first:
             for i in range(n):
-                sensor_init_row(plant_config_lane(plant_key, X, xs, i, plant_p), ss,
+                sensor_init_row(plant_config_at(plant_key, xs, cfs, i, plant_p), ss,
                                 column(i, True))
         for i in range(n):
-            measure_row(plant_config_lane(plant_key, X, xs, i, plant_p), _normals6(es, i),
+            measure_row(plant_config_at(plant_key, xs, cfs, i, plant_p), _normals6(es, i),
                         sensor_t, ss, ys, column(i, True), first)
         if sim_p[SP_FULL] != 0.0:
             for lane in range(n):
@@ -386,7 +394,7 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
             fs[at(F_KEEP, i)] = 1.0 if go else 0.0
             fs[at(F_BAD, i)] = 1.0 if active[i] and not ok else 0.0
             bad += 1 if active[i] and not ok else 0
-            c = plant_config_lane(plant_key, X, xs, i, plant_p)
+            c = plant_config_at(plant_key, xs, cfs, i, plant_p)
             g_hat = its[at(gr_row, i)] if has_gr else 0.0
             update_metrics(ms, column(i, go), k, c, r,
                            plant_realised(plant_key, u, (cs[at(0, i)], cs[at(1, i)],

@@ -22,21 +22,9 @@ from quadctl.plant.rigid_body import N_RB_STATE, rb_rk4_step
 from quadctl.plant.rigid_body_plant import rb_advance_lanes
 from quadctl.sim import kernel
 from quadctl.sim.batch import run_batch
+from test_lanes_controllers import _bits, _same  # the bit-for-bit comparisons of the lane tests
 
 H = 1e-3    # [s]: the plant step of the scenarios (1 kHz)
-
-
-def _bits(a):
-    """The bits of a float array, for comparisons by identity."""
-    return np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
-
-
-def _same(a, b):
-    """Two BatchResults with the same bits in every field."""
-    assert np.array_equal(a.status_code, b.status_code)
-    assert np.array_equal(a.rows, b.rows)
-    for field in ("kernel_metrics", "final_x", "final_u", "final_int"):
-        assert np.array_equal(_bits(getattr(a, field)), _bits(getattr(b, field))), field
 
 
 def _plant(preset, aero, ground_effect):

@@ -38,7 +38,8 @@ simulation loop names no plant and each plant's functions are inlined into it:
 ``config_lanes(xs, i, p)`` (optional)
     `config` of lane i of a lane group, read from the flat view ``xs = X.reshape(-1)`` of its
     states (`quadctl._jit.lane`): the metrics and the sensor of the lane loop read it for all
-    lanes in one loop that LLVM vectorises. Without it, the engine calls `config` lane by lane.
+    lanes in one loop that LLVM vectorises. Without it, the engine calls `config` once per
+    lane and step into an array the stages read (`plant_configs_fill`).
 ``actuate_lanes(U, CMD, p, FM, SAT, active, n)`` (optional)
     `actuate` for lanes 0..n-1 (the controller's output u): column l of U and CMD, FM[l] the
     largest rotor force, SAT[l] 1.0 if a limit clipped (lanes not `active` may be computed, but
@@ -366,18 +367,8 @@ def _ol_configs_fill(key, X, CF, p, n):
     def impl(key, X, CF, p, n):
         for i in range(n):
             c = config(state(X[:, i]), p)
-            CF[0, i] = c[0]
-            CF[1, i] = c[1]
-            CF[2, i] = c[2]
-            CF[3, i] = c[3]
-            CF[4, i] = c[4]
-            CF[5, i] = c[5]
-            CF[6, i] = c[6]
-            CF[7, i] = c[7]
-            CF[8, i] = c[8]
-            CF[9, i] = c[9]
-            CF[10, i] = c[10]
-            CF[11, i] = c[11]
+            for j in range(12):
+                CF[j, i] = c[j]
     return impl
 
 

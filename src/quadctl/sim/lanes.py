@@ -290,7 +290,6 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     wind_t = fixed_tuple(wind_p, N_WIND_PARAMS)
     turbulent = windy and wind_t[WP_TURB] != 0.0
     for lane in range(n):
-        active[lane] = True
         metrics_init(M[:, lane])
         if n_delay != 0:
             delay_init(Q[:, lane], sim_p)
@@ -375,8 +374,7 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
             # each running lane's six normals from its own wind stream, the Dryden filters.
             if turbulent:
                 normals_block(wind_pcg, active, EW, 6, n)
-            tw = k * (sim_p[SP_NSUB] * sim_p[SP_DT])
-            g = (gust_shape(tw, wind_t[WP_GUST_T0], wind_t[WP_GUST_D])
+            g = (gust_shape(t, wind_t[WP_GUST_T0], wind_t[WP_GUST_D])
                  if wind_t[WP_GUST] != 0.0 else 0.0)
             for i in range(n):
                 w = wind_step_row(g, wind_t, wss, column(i, active[i]), _normals6(ews, i))

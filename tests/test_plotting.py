@@ -450,9 +450,10 @@ def _in_a_fresh_process(request) -> bool:
 
     if threading.active_count() == 1:
         return False
+    # "-n 0": in this process, not in workers of pytest-xdist (pyproject's addopts).
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                        f"{__file__}::{request.node.name}"], capture_output=True, text=True,
-                       env=dict(os.environ), timeout=600)
+                        "-n", "0", f"{__file__}::{request.node.name}"],
+                       capture_output=True, text=True, env=dict(os.environ), timeout=600)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     return True
 

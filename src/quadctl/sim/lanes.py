@@ -65,6 +65,24 @@ def controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
     return True
 
 
+def controller_step_alone(key, cp, cs, t, y, r, u, internals, work):
+    """`kernel.controller_step`, compiled as a function of its own and called (numba's
+    inlining copies a tree anew at every site: the lane loop's scalar fall-back, outlined,
+    halves its compile time; docs/engine.md, "Compile time")."""
+    controller_step(key, cp, cs, t, y, r, u, internals, work)
+
+
+@overload(controller_step_alone)
+def _ol_controller_step_alone(key, cp, cs, t, y, r, u, internals, work):
+    if not isinstance(key, types.StringLiteral):
+        return None
+    step = controller_for_key(key.literal_value).step
+
+    def impl(key, cp, cs, t, y, r, u, internals, work):
+        step(cp, cs, t, y, r, u, internals, work)
+    return impl
+
+
 @overload(controller_step_lanes)
 def _ol_controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
     if not isinstance(key, types.StringLiteral):
@@ -361,8 +379,8 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
                 if in_lanes:
                     for j in range(n_cs):
                         CS[j, lane] = CS0[j, lane]
-                controller_step(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r, U[:, lane],
-                                INT[:, lane], W[:, lane])
+                controller_step_alone(ctrl_key, ctrl_p, CS[:, lane], t, Y[:, lane], r,
+                                      U[:, lane], INT[:, lane], W[:, lane])
         # The computation delay and the wind (lane by lane, if any), the actuator chain, the
         # metrics and the final row (in lanes).
         if n_delay != 0:
@@ -436,8 +454,11 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
             if redo != 0:
                 for lane in range(n):
                     if active[lane] and fs[at(F_FINITE, lane)] == 0.0:
+                        # The command as an array of its own: `advance` is then called with
+                        # the argument types of the scalar loop (`kernel.advance`), and numba
+                        # compiles it once for both (docs/engine.md, "Compile time").
                         x = plant_advance(plant_key, tj, plant_state(plant_key, X[:, lane]),
-                                          CMD[:, lane],
+                                          np.ascontiguousarray(CMD[:, lane]),
                                           (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
                                           plant_p, dt)
                         for m in range(n_state):

@@ -110,8 +110,9 @@ def _announce_compiles() -> None:
     _COMPILE_NOTICE.append(True)
 
 
-# Measured on the 2-core machine (user CPU time of the first run of each kind); see README.
-COMPILE_SECONDS = "~15 s for fl, ~20 s for asmc/smc"
+# Measured on the 2-core machine (0.6.1, a kind's first run, idle machine): each of a kind's
+# two loops, the scalar one and the lane one, compiles for 1-2 min; docs/engine.md.
+COMPILE_SECONDS = "1-2 min on a 2-core machine"
 
 
 def _load(scenario: str, sets, seed: int | None = None):
@@ -469,6 +470,7 @@ def warmup_cmd(controllers):
             todo.append((kind, key))
     _announce_compiles()
     click.echo(f"kernel cache: {_jit.cache_dir()}", err=True)
+
     def misses():
         return (sum(kernel.run_mission.stats.cache_misses.values())
                 + sum(lanes.run_lanes.stats.cache_misses.values()))

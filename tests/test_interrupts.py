@@ -28,6 +28,13 @@ from quadctl.experiments.outputs import OutputLock, lock_path  # noqa: E402
 RNG = random.Random(20240612)
 TIMEOUT = 60.0
 
+# A process started in the background by a shell without job control has SIGINT ignored, and
+# the commands it starts inherit that: Python then installs no KeyboardInterrupt handler in
+# them, and the interrupts below would be no-ops. With a handler here, they start with Ctrl-C's
+# default (a handler is reset at exec, an ignored signal is not).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 def quadctl(*args, cwd) -> subprocess.Popen:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}

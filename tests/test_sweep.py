@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import shlex
+import signal
 
 import numpy as np
 import pytest
@@ -337,6 +338,9 @@ def test_interrupt_stops_a_local_sweep_after_the_runs_under_way(monkeypatch, tmp
     calls: list = []
     _slow_fake_kernel(monkeypatch, calls)
     plan = small_plan(runs=400, chunk_size=20)
+    # Python's own handler, even where the test process was started with SIGINT ignored (a
+    # background job of a shell without job control): interrupt_main is a no-op without it.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, _thread.interrupt_main)
     timer.start()
     try:
@@ -344,6 +348,7 @@ def test_interrupt_stops_a_local_sweep_after_the_runs_under_way(monkeypatch, tmp
             run_sweep(plan, tmp_path / "s", progress=False, figures=False)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     assert len(calls) < 200                      # 400 runs were planned
     files = list((tmp_path / "s" / "chunks").glob("*.parquet"))
     assert len(files) * 20 <= len(calls)         # only completed chunks were written

@@ -464,3 +464,20 @@ def test_a_second_report_copies_the_figures_that_did_not_change(tmp_path, cached
     with Image.open(fig4) as im:
         assert im.size == (400, 300)
     check_png(out / "figures" / "fig05_fl_inputs.png")
+
+
+def test_the_league_flown_baselines_first_is_the_league_in_plan_order():
+    """The study flies the league's baselines before the paper's controllers (so that a first
+    run compiles each loop once); the league it reports is `run_compare` of the plan, in the
+    plan's order, value for value."""
+    from quadctl.experiments.compare import plan_compare, run_compare
+
+    plan = {"conditions": ["nominal", "noise"], "sets": {"sim.duration": 2.0}}
+    kinds = ("fl", "pid")                  # flown pid first, reported fl first
+    got = reproduce_module._run_league(2, kinds, **plan)
+    want = run_compare(plan_compare(kinds, seeds=2, **plan), progress=False)
+    assert [(r["controller"], r["condition"]) for r in got.rows] == [
+        ("fl", "nominal"), ("fl", "noise"), ("pid", "nominal"), ("pid", "noise")]
+    assert got.controllers == want.controllers and got.conditions == want.conditions
+    assert list(got.runs) == list(want.runs)
+    assert repr(got.rows) == repr(want.rows) and repr(got.runs) == repr(want.runs)

@@ -166,14 +166,40 @@ def _run_study(n_seeds, progress, *, league, workers) -> Study:
 _LEAGUE = "league"
 
 
+# The kinds whose loops the study's own runs compile (smc shares asmc's loop).
+_STUDY_KINDS = ("fl", "asmc", "smc")
+
+
+def _run_league(n_seeds: int, controllers=None, **plan):
+    """The league (`quadctl compare` of `controllers`, default the paper's controllers and the
+    baselines; `plan`: more arguments of `plan_compare`), its cells flown in an order that lets
+    a first run (an empty kernel cache) compile each loop once: the baselines first, so that
+    the other worker, flying the study's runs, has compiled and cached fl's and asmc's loops
+    meanwhile and the league loads them.
+    Its rows and runs are put back in the plan's order (the cells are independent: each has
+    its own seeds, so the order changes no value)."""
+    from quadctl.experiments.compare import (
+        DEFAULT_CONTROLLERS, League, plan_compare, run_compare,
+    )
+
+    cells = plan_compare(controllers or DEFAULT_CONTROLLERS, seeds=n_seeds, **plan)
+    order = sorted(range(len(cells)), key=lambda i: cells[i].controller in _STUDY_KINDS)
+    flown = run_compare([cells[i] for i in order], progress=False)
+    rows = [None] * len(cells)
+    for j, i in enumerate(order):
+        rows[i] = flown.rows[j]
+    keys = [(c.controller, c.condition) for c in cells]
+    return League(controllers=list(dict.fromkeys(c.controller for c in cells)),
+                  conditions=list(dict.fromkeys(c.condition for c in cells)), rows=rows,
+                  runs={k: flown.runs[k] for k in keys})
+
+
 def _run(item):
     """One run of the study: its `run_summary` (the claims' runs) or `Result.summary()` (the
     rate and filter studies), and its Result if it is kept for the figures; or the league
     (`quadctl compare` of the paper's controllers and the baselines, as many seeds)."""
     if isinstance(item, tuple) and item[0] == _LEAGUE:
-        from quadctl.experiments.compare import DEFAULT_CONTROLLERS, plan_compare, run_compare
-
-        return run_compare(plan_compare(DEFAULT_CONTROLLERS, seeds=item[1]), progress=False)
+        return _run_league(item[1])
     sc, seed, series, keep = item
     r = simulate(sc, seed=seed)
     return (run_summary(r) if series else r.summary()), (r if keep else None)

@@ -66,9 +66,10 @@ def controller_step_lanes(key, cp, CS, t, Y, r, U, INT, W, n):
 
 
 def controller_step_alone(key, cp, cs, t, y, r, u, internals, work):
-    """`kernel.controller_step`, compiled as a function of its own and called (numba's
-    inlining copies a tree anew at every site: the lane loop's scalar fall-back, outlined,
-    halves its compile time; docs/engine.md, "Compile time")."""
+    """`kernel.controller_step`, compiled as a function of its own and called, for the lane
+    loop's scalar fall-back: numba's inlining copies a tree anew at every site, and the lane
+    loop then need not take in the controller's whole step (a kind's first compile 4-7 %
+    shorter; docs/engine.md, "Compile time")."""
     controller_step(key, cp, cs, t, y, r, u, internals, work)
 
 

@@ -44,8 +44,8 @@ from quadctl.sensors.estimation import (
 from quadctl.sensors.lanerng import normals_block
 from quadctl.sim.kernel import (
     M_T_END, N_METRICS, N_SIM_PARAMS, SP_DELAY, SP_DT, SP_FULL, SP_GR, SP_NCTRL, SP_NINT,
-    SP_NSUB, SP_WIND, STATUS_COMPLETED, STATUS_NONFINITE_INPUT, controller_output,
-    controller_step, delay_command, delay_init, metrics_init, terminate,
+    SP_NSUB, SP_WIND, STATUS_COMPLETED, STATUS_NONFINITE_INPUT, _controller_step_compiled,
+    controller_output, controller_step, delay_command, delay_init, metrics_init, terminate,
     update_metrics,
 )
 from quadctl.wind.models import (
@@ -73,15 +73,8 @@ def controller_step_alone(key, cp, cs, t, y, r, u, internals, work):
     controller_step(key, cp, cs, t, y, r, u, internals, work)
 
 
-@overload(controller_step_alone)
-def _ol_controller_step_alone(key, cp, cs, t, y, r, u, internals, work):
-    if not isinstance(key, types.StringLiteral):
-        return None
-    step = controller_for_key(key.literal_value).step
-
-    def impl(key, cp, cs, t, y, r, u, internals, work):
-        step(cp, cs, t, y, r, u, internals, work)
-    return impl
+# The same typing function as `kernel.controller_step`'s, registered without inlining.
+overload(controller_step_alone)(_controller_step_compiled)
 
 
 @overload(controller_step_lanes)

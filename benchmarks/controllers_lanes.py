@@ -8,8 +8,8 @@ markdown tables and writes benchmarks/controllers_lanes.json:
   `repeats`), for every controller with a lane step (FL, LQR, geometric, geometric-wrench; ASMC
   for reference) and PID's scalar step, which has none; with the count of 512-bit (zmm)
   operands and of `<8 x double>` values in the compiled lane loop, the evidence that LLVM
-  vectorised it; and the cost of the libm loop (sines and cosines of the measured angles) that
-  the FL and geometric lane steps run before their vectorised loop;
+  vectorised it (0.7.0: every lane step is vector code; tests/test_lanes_controllers.py
+  checks the packed multiplies);
 - the throughput of `run_batch` in lanes and run by run (``lanes=False``) on one thread, CPU ns
   per vehicle-step, for paper-fl-noise, paper-lqr-noise, paper-geometric-noise and
   paper-pid-noise (whose controller steps lane by lane in the lane engine).
@@ -34,8 +34,6 @@ from numba import njit
 
 import quadctl
 from quadctl._jit import ERROR_MODEL, LANES, borrow
-from quadctl._jit import lane as at
-from quadctl.control.feedback_linearization import fl_trig
 from quadctl.control.registry import controller_for_key
 from quadctl.sensors.estimation import complete_measurement
 from quadctl.sim import engine
@@ -95,32 +93,6 @@ def _loops(cls):
             step_lanes(cp, CS, 0.0, Y, r, U, INT, W, n)
 
     return scalar, lanes
-
-
-@njit(error_model=ERROR_MODEL)
-def _trig_loop(Y, W, reps, n):
-    """The libm loop that FL's and the geometric law's lane steps run before their vectorised
-    loop: cos and sin of each lane's measured phi and theta into rows 0-3 of W."""
-    Y, W = borrow(Y), borrow(W)
-    ys = Y.reshape(-1)
-    ws = W.reshape(-1)
-    for _ in range(reps):
-        for i in range(n):
-            cph, sph, cth, sth = fl_trig(ys[at(3, i)], ys[at(4, i)])
-            ws[at(0, i)] = cph
-            ws[at(1, i)] = sph
-            ws[at(2, i)] = cth
-            ws[at(3, i)] = sth
-
-
-def trig_cost(repeats):
-    """CPU ns per lane of `_trig_loop` on 32 lanes (two libm sincos per lane)."""
-    rng = np.random.default_rng(0)
-    Y = rng.normal(0.0, 0.1, (24, LANES))
-    W = np.zeros((32, LANES))
-    _trig_loop(Y, W, 1, LANES)
-    reps = 1000000 // LANES
-    return _best_cpu(lambda: _trig_loop(Y, W, reps, LANES), repeats) / (reps * LANES) * 1e9
 
 
 def _group_inputs(sc, cls, rng):
@@ -210,7 +182,6 @@ def main():
                     "cpu_features_512": "-prefer-256-bit" in (numba.config.CPU_FEATURES or ""),
                     "load_start": os.getloadavg()},
         "steps": step_table(args.repeats),
-        "libm_trig_loop_ns": trig_cost(args.repeats),
         "batches": batch_table(args.runs, args.duration, args.repeats),
     }
     res["machine"]["load_end"] = os.getloadavg()
@@ -228,8 +199,6 @@ def main():
         ratio = (f"{s['scalar_ns_32'] / s['lanes_ns_32']:.2f}" if s["has_step_lanes"] else "-")
         print(f"| {s['controller']} | {' | '.join(cells)} | {ratio} | {s.get('zmm', '-')} | "
               f"{s.get('v8f64', '-')} |")
-    print(f"\nlibm loop of the FL and geometric lane steps (2 sincos per lane): "
-          f"{res['libm_trig_loop_ns']:.1f} ns per lane")
     print(f"\n{args.runs} runs x {args.duration} s, one thread; CPU ns per vehicle-step\n")
     print("| scenario | controller in lanes | lanes=True | lanes=False | ratio |\n"
           "|---|---|---|---|---|")

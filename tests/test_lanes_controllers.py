@@ -9,28 +9,33 @@ quaternion error: libm calls a lane loop cannot vectorise), so the engine steps 
 from __future__ import annotations
 
 import math
+import platform
+import re
 
 import numpy as np
 import pytest
+from numba import njit
 
 import quadctl
-from quadctl._jit import LANES
+from quadctl._jit import ERROR_MODEL, LANES
 from quadctl._vecmath import SINCOS_MAX
 from quadctl.control.registry import controller_for_key
 from quadctl.sensors.estimation import complete_measurement
 from quadctl.sim import engine, kernel
 from quadctl.sim.batch import run_batch
 
-# (scenario, overrides): every controller with a lane step, and the branches of its law (the
-# printed FL law, FL's singularity guard acting, the geometric law without feed-forward).
+# (scenario, overrides, polynomial): every controller with a lane step, and the branches of its
+# law (the printed FL law, FL's singularity guard acting, the geometric law without
+# feed-forward); `polynomial`: the law takes the polynomial sine and cosine of the measured roll
+# and pitch (`quadctl._vecmath`, 0.7.0), so a lane with one beyond SINCOS_MAX comes out NaN.
 LANE_CONTROLLERS = [
-    ("paper-fl", {}),
-    ("paper-fl-literal", {}),
-    ("paper-fl", {"controller.u1_min": 9.6}),
-    ("paper-lqr", {}),
-    ("paper-geometric", {}),
-    ("paper-geometric", {"controller.feedforward": "zero"}),
-    ("paper-geometric", {"controller": {"kind": "geometric-wrench"}}),
+    ("paper-fl", {}, True),
+    ("paper-fl-literal", {}, True),
+    ("paper-fl", {"controller.u1_min": 9.6}, True),
+    ("paper-lqr", {}, False),
+    ("paper-geometric", {}, True),
+    ("paper-geometric", {"controller.feedforward": "zero"}, True),
+    ("paper-geometric", {"controller": {"kind": "geometric-wrench"}}, False),
 ]
 IDS = ["fl", "fl-literal", "fl-guard", "lqr", "geometric", "geometric-noff", "geometric-wrench"]
 
@@ -77,12 +82,14 @@ def _measurements(rng, n_lanes):
     return Y
 
 
-@pytest.mark.parametrize("name, overrides", LANE_CONTROLLERS, ids=IDS)
-def test_step_lanes_is_step_lane_by_lane(name, overrides):
+@pytest.mark.parametrize("name, overrides, polynomial", LANE_CONTROLLERS, ids=IDS)
+def test_step_lanes_is_step_lane_by_lane(name, overrides, polynomial):
     """`step_lanes` on random columns equals `step` on each column, bit for bit (u, internals,
-    next state), in lanes far outside the polynomial sine's range too (these laws take libm's
-    sines: none needs the fall-back) and in lanes whose u is non-finite (which the engine then
-    recomputes with `step`); columns n.. are not touched."""
+    next state); a lane whose u is non-finite in `step` is non-finite in `step_lanes` too (the
+    engine then recomputes it with `step`); lanes with a measured roll or pitch beyond the
+    polynomial sine's range give `step`'s bits as well if the law takes no sine of them, else a
+    non-finite u, and the engine then recomputes them with `step` (libm). Columns n.. are not
+    touched."""
     sc = quadctl.load_scenario(name, overrides)
     ki = engine.kernel_inputs(sc)
     cls = _controller(sc)
@@ -109,11 +116,20 @@ def test_step_lanes_is_step_lane_by_lane(name, overrides):
             internals = np.zeros(n_int)
             cls.step(ki.ctrl_p, cs, 0.0, Y[:, lane].copy(), r, u, internals,
                      np.zeros(cls.work_size))
+            if polynomial and lane in (3, 4):        # roll 2 SINCOS_MAX, pitch -1e7
+                assert np.isfinite(u).all() and not np.isfinite(U[:, lane]).all(), lane
+                continue
+            if not np.isfinite(u).all():
+                # Non-finite in both: the engine recomputes the lane with `step` (the NaNs' bits
+                # may differ: libm's sine of an infinity is a NaN of the other sign).
+                assert not np.isfinite(U[:, lane]).all(), lane
+                nonfinite += 1
+                continue
             assert np.array_equal(_bits(U[:, lane]), _bits(u)), lane
             assert np.array_equal(_bits(INT[:, lane]), _bits(internals)), lane
             assert np.array_equal(_bits(CSL[:, lane]), _bits(cs)), lane
-            nonfinite += not np.isfinite(u).all()
-        assert np.isfinite(U[:, :6]).all()
+        assert np.isfinite(U[:, 5 if polynomial else 0:6]).all()
+        assert np.isfinite(U[:, :3]).all()
         assert nonfinite >= 2                  # lanes 7 and 8 at least
         assert (U[:, n:] == -7.0).all() and (INT[:, n:] == -7.0).all()
         assert np.array_equal(CSL[:, n:], CS[:, n:])
@@ -181,3 +197,32 @@ def test_the_pid_cascade_steps_lane_by_lane():
     sc = quadctl.load_scenario("paper-pid-noise", {"sim.duration": 2.0})
     assert _controller(sc).step_lanes is None
     _same(run_batch(sc, range(9)), run_batch(sc, range(9), lanes=False))
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"),
+                    reason="reads x86 assembly")
+@pytest.mark.parametrize("name, overrides", [
+    ("paper-fl", {}), ("paper-lqr", {}), ("paper-geometric", {}),
+    ("paper-geometric", {"controller": {"kind": "geometric-wrench"}}), ("paper-asmc", {}),
+], ids=["fl", "lqr", "geometric", "geometric-wrench", "asmc"])
+def test_the_lane_step_is_vector_code(name, overrides):
+    """The point of a lane step: LLVM vectorises its loop over the lanes. Its compiled loop has
+    about as many packed multiplies (the vector body) as scalar ones (the remainder loop for
+    the last n mod width lanes). One builtin `max`, `min` or libm call in the law is enough to
+    leave the whole loop scalar, with no packed multiply at all: FL's, LQR's and the geometric
+    law's were so until 0.7.0 (`quadctl._vecmath.vmax`, `clip`)."""
+    sc = quadctl.load_scenario(name, overrides)
+    cls = _controller(sc)
+    step_lanes = cls.step_lanes
+
+    @njit(error_model=ERROR_MODEL)
+    def loop(cp, CS, Y, r, U, INT, W):
+        step_lanes(cp, CS, 0.0, Y, r, U, INT, W, LANES)
+
+    ki = engine.kernel_inputs(sc)
+    loop(ki.ctrl_p, np.zeros((max(ki.ctrl_s0.size, 1), LANES)), np.zeros((24, LANES)),
+         np.zeros(18), np.zeros((4, LANES)), np.zeros((len(cls.internals), LANES)),
+         np.zeros((cls.work_size, LANES)))
+    asm = next(iter(loop.inspect_asm().values()))
+    packed, scalar = len(re.findall(r"mulpd", asm)), len(re.findall(r"mulsd", asm))
+    assert scalar > 0 and packed >= 0.5 * scalar, (packed, scalar)

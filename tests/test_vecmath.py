@@ -10,7 +10,7 @@ import pytest
 from numba import njit
 
 from quadctl._jit import ERROR_MODEL
-from quadctl._vecmath import SINCOS_MAX, sincos, sincos_lanes
+from quadctl._vecmath import SINCOS_MAX, clip, sincos, sincos_lanes, vmax, vmin
 
 ULP1 = np.finfo(float).eps          # one ulp of 1.0
 
@@ -97,3 +97,46 @@ def test_a_loop_over_lanes_of_it_is_vectorised():
     # Packed multiplies and a packed floor (vroundpd; vrndscalepd with AVX-512).
     assert "mulpd" in asm and ("roundpd" in asm or "rndscalepd" in asm)
     assert np.array_equal(np.vstack([s, c]), _table(xs, True))
+
+
+@njit(error_model=ERROR_MODEL)
+def _minmax(a, b, lo, hi):
+    out = np.empty((6, a.size))
+    for i in range(a.size):
+        out[0, i] = max(a[i], b[i])
+        out[1, i] = vmax(a[i], b[i])
+        out[2, i] = min(a[i], b[i])
+        out[3, i] = vmin(a[i], b[i])
+        out[4, i] = min(max(a[i], lo), hi)
+        out[5, i] = clip(a[i], lo, hi)
+    return out
+
+
+def test_vmax_vmin_clip_are_the_builtins_bits():
+    """vmax, vmin and clip give what numba's max, min and min(max()) give, bit for bit, on
+    every pair of special and random values (NaN on either side, signed zeros, infinities)."""
+    special = np.array([math.nan, -math.inf, -1.0, -0.0, 0.0, 1.0, math.inf, 5e-324])
+    a, b = np.meshgrid(special, special)
+    rng = np.random.default_rng(3)
+    a = np.concatenate([a.ravel(), rng.normal(0.0, 2.0, 1000)])
+    b = np.concatenate([b.ravel(), rng.normal(0.0, 2.0, 1000)])
+    for lo, hi in [(-1.0, 1.0), (0.0, 0.0), (-0.0, 0.0), (-math.inf, 2.0)]:
+        out = _minmax(a, b, lo, hi).view(np.int64)
+        assert np.array_equal(out[0], out[1])
+        assert np.array_equal(out[2], out[3])
+        assert np.array_equal(out[4], out[5])
+
+
+def test_a_loop_of_clip_is_vectorised():
+    """The point of vmax and clip: one select each, which a loop over lanes packs."""
+    @njit(error_model=ERROR_MODEL)
+    def loop(xs, out):
+        for i in range(xs.size):
+            out[i] = clip(xs[i] * 1.5, -1.0, 1.0)
+
+    xs = np.linspace(-3, 3, 64)
+    out = np.empty(64)
+    loop(xs, out)
+    asm = next(iter(loop.inspect_asm().values()))
+    assert "mulpd" in asm
+    assert np.array_equal(out, np.clip(xs * 1.5, -1.0, 1.0))

@@ -83,3 +83,23 @@ def sincos_lanes(x):
     s, c = _sincos_reduced(x)
     inside = abs(x) <= SINCOS_MAX
     return (s if inside else math.nan), (c if inside else math.nan)
+
+
+@hot
+def vmax(a, b):
+    """max(a, b) as numba's builtin computes it (b if b > a else a; a NaN `a` stays NaN), as one
+    select: the builtin is a call, which keeps a loop over lanes from vectorising (measured:
+    FL's lane step went from scalar to 8-wide when its guard's `max` became this)."""
+    return b if b > a else a
+
+
+@hot
+def vmin(a, b):
+    """min(a, b) as numba's builtin computes it (b if b < a else a), as one select."""
+    return b if b < a else a
+
+
+@hot
+def clip(value, lo, hi):
+    """min(max(value, lo), hi) with the builtins' bits (`vmax`, `vmin`): two selects."""
+    return vmin(vmax(value, lo), hi)

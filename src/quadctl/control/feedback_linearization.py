@@ -23,10 +23,10 @@ lane as alone.
 
 from __future__ import annotations
 
-import math
 
 from quadctl._jit import fixed_tuple, flat, hot, lane12
 from quadctl._jit import lane as at
+from quadctl._vecmath import sincos, sincos_lanes, vmax
 from quadctl.reference.smoothstep import N_REF
 
 # Controller parameter vector.
@@ -48,9 +48,21 @@ FL_INTERNALS = ("u1_dot", "u1_ddot", "v1", "v2", "v3", "ex_ddot", "ex_dddot")
 
 @hot
 def fl_trig(phi, theta):
-    """(cos phi, sin phi, cos theta, sin theta) by libm: the sines and cosines of the measured
-    angles in (14)-(24)."""
-    return math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    """(cos phi, sin phi, cos theta, sin theta): the sines and cosines of the measured angles
+    in (14)-(24), by `quadctl._vecmath.sincos` (within 2 ulp of libm; libm itself beyond
+    SINCOS_MAX), the formula the lane step vectorises (0.7.0; libm's before)."""
+    sph, cph = sincos(phi)
+    sth, cth = sincos(theta)
+    return cph, sph, cth, sth
+
+
+@hot
+def fl_trig_lanes(phi, theta):
+    """`fl_trig` without a branch, for loops over lanes: NaN beyond SINCOS_MAX
+    (`quadctl._vecmath.sincos_lanes`), where the lane then takes the scalar step."""
+    sph, cph = sincos_lanes(phi)
+    sth, cth = sincos_lanes(theta)
+    return cph, sph, cth, sth
 
 
 @hot
@@ -189,7 +201,7 @@ def fl_law(cp, cs, y, r, trig):
                                    literal)
     # Singularity guard of u1, inside D only (det D = l^2 u1^2 (...)): the drift b keeps the
     # dynamic extension's own u1.
-    u1g = max(u1, cp[FL_U1MIN])
+    u1g = vmax(u1, cp[FL_U1MIN])
     Dc = _fl_D(cph, sph, cth, sth, u1g, l)
     bc = _fl_b(cph, sph, cth, sth, dphi, dtheta, u1, du1)
     Dp = _fl_D_literal(cph, sph, cth, sth, u1g)
@@ -223,7 +235,7 @@ def fl_step(cp, cs, t, y, r, u, internals, work):
 
     Writes the input u = [u1, u2, u3, u4] to hold over the next control period and advances the
     dynamic extension (u1, du1) in `cs` exactly over that period: `fl_law` on the arrays of one
-    vehicle, with libm's sines and cosines of the measured angles. `work` is unused.
+    vehicle, with `fl_trig`'s sines and cosines of the measured angles. `work` is unused.
     """
     yt = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11])
     rt = fixed_tuple(r, N_REF)
@@ -238,26 +250,20 @@ def fl_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     """`fl_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`): column l of
     CS, Y, U, INT, W is lane l's.
 
-    Two loops over the lanes: the first takes libm's sines and cosines of each lane's measured
-    phi and theta (`fl_trig`, the very calls `fl_step` makes: a polynomial sine would change
-    the scalar step's bits) into rows 0-3 of W; the second is `fl_law`, which LLVM vectorises.
-    Every lane gets `fl_step`'s bits, so none needs the engine's scalar fall-back (a lane that
-    diverges gives the same non-finite u as `fl_step`)."""
+    One loop over the lanes, `fl_law` with the branch-free sines and cosines
+    (`fl_trig_lanes`), which LLVM vectorises. Every lane gets `fl_step`'s bits; a lane whose
+    measured phi or theta is beyond SINCOS_MAX comes out NaN and takes the engine's scalar
+    fall-back, `fl_step` itself (so does a lane that diverges, which gives the same non-finite u
+    as `fl_step`). Until 0.6 the sines and cosines were libm's, 4 calls per lane in a loop of
+    their own that LLVM could not vectorise."""
     rt = fixed_tuple(r, N_REF)
     ys = flat(Y)
     ss = flat(CS)
     us = flat(U)
     it = flat(INT)
-    ws = flat(W)
-    for i in range(n):
-        cph, sph, cth, sth = fl_trig(ys[at(3, i)], ys[at(4, i)])
-        ws[at(0, i)] = cph
-        ws[at(1, i)] = sph
-        ws[at(2, i)] = cth
-        ws[at(3, i)] = sth
     for i in range(n):
         yt = lane12(ys, i)
-        trig = (ws[at(0, i)], ws[at(1, i)], ws[at(2, i)], ws[at(3, i)])
+        trig = fl_trig_lanes(yt[3], yt[4])
         uu, iv, st = fl_law(cp, (ss[at(0, i)], ss[at(1, i)]), yt, rt, trig)
         us[at(0, i)] = uu[0]
         us[at(1, i)] = uu[1]

@@ -18,6 +18,7 @@ import shlex
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from quadctl._blas import one_blas_thread
 from quadctl.analysis.claims import required_scenarios
 from quadctl.analysis.metrics import series_metrics
 from quadctl.experiments.loader import load_scenario
@@ -99,9 +100,7 @@ def run_study(n_seeds: int = 5, progress: Callable[[int, int, str], None] | None
     shared out to (default: the cores available; 1 runs them all in this process)."""
     if n_seeds < 1:
         raise ValueError(f"n_seeds = {n_seeds}: must be at least 1")
-    from quadctl.experiments.sweep import single_threaded_blas
-
-    with single_threaded_blas():    # no BLAS threads spinning beside the runs (see there)
+    with one_blas_thread():    # no BLAS threads spinning beside the runs (see quadctl._blas)
         return _run_study(n_seeds, progress, league=league, workers=workers)
 
 

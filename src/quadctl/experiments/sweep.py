@@ -37,7 +37,6 @@ Output directory::
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import json
 import math
@@ -55,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from quadctl._blas import one_blas_thread
 from quadctl.experiments.loader import (
     ScenarioError,
     apply_override,
@@ -467,9 +467,11 @@ def _column(series, kind: str):
 
 def _dask_chunk(task: dict):
     """What a Dask worker runs: one chunk with the single-threaded, GIL-free kernel (the
-    worker's threads and processes provide the parallelism), OpenBLAS on one thread."""
-    with single_threaded_blas():
-        return run_chunk(task, parallel=False)
+    worker's threads and processes provide the parallelism). BLAS has one thread there: Dask's
+    nanny starts its workers with ``OPENBLAS_NUM_THREADS=1`` (and OMP, MKL), its default
+    ``distributed.nanny.pre-spawn-environ`` (`quadctl._blas` cannot set it from a worker
+    thread)."""
+    return run_chunk(task, parallel=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -677,59 +679,6 @@ def _painter():
     return Painter.start(("pandas", "quadctl.plotting.sweep_figures"))
 
 
-@contextlib.contextmanager
-def single_threaded_blas():
-    """OpenBLAS (numpy's and scipy's) limited to one thread inside the block, as it was after.
-
-    Every batch computes its controllers' parameters (the sliding-mode command filter is a
-    matrix exponential, `scipy.linalg.expm`); OpenBLAS then keeps its worker threads spinning
-    for a while in case more work comes. Once per chunk, on two cores, those threads took the
-    cores from the compiled runs: 5 s missions ran 40-50 % slower chunk by chunk than in one
-    batch (0.45-0.57 ms per run), 8 % slower with one BLAS thread. Only OpenBLAS libraries
-    found loaded (Linux, /proc/self/maps) are set; another BLAS is left as it is.
-    """
-    libs = _openblas_thread_controls()
-    saved = [(set_n, get_n()) for get_n, set_n in libs]
-    for set_n, _ in saved:
-        set_n(1)
-    try:
-        yield
-    finally:
-        for set_n, n in saved:
-            set_n(n)
-
-
-def _openblas_thread_controls() -> list:
-    """(get, set) of the thread count of every OpenBLAS loaded in this process."""
-    import ctypes
-
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return []
-    paths = sorted({line.split()[-1] for line in maps.splitlines()
-                    if line.split()[-1].startswith("/")
-                    and "openblas" in line.split()[-1].rsplit("/", 1)[-1].lower()})
-    out = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for name in ("openblas", "scipy_openblas"):
-            for suffix in ("", "64_"):
-                get_n = getattr(lib, f"{name}_get_num_threads{suffix}", None)
-                set_n = getattr(lib, f"{name}_set_num_threads{suffix}", None)
-                if get_n is not None and set_n is not None:
-                    set_n.argtypes, get_n.restype = [ctypes.c_int], ctypes.c_int
-                    out.append((get_n, set_n))
-                    break
-            else:
-                continue
-            break
-    return out
-
-
 def _run_local(plan, todo, finish):
     """Run the chunks `todo` on this machine and `finish` each one in this thread as it
     completes (in chunk order among those done together).
@@ -739,11 +688,11 @@ def _run_local(plan, todo, finish):
     then overlap other chunks' compiled runs, and the cores do not idle between chunks. On 2
     cores, 1000 runs of 45 s went from 7.5 M vehicle-steps/s one chunk at a time to ~10.
 
-    While the chunks run, OpenBLAS has one thread (`single_threaded_blas`) and Python's thread
-    switch interval is `SWITCH_INTERVAL` (0.5 ms, not the default 5 ms): a run that ends needs
-    the GIL back to start the next one, and with short missions (5 s, ~1 ms of compiled work) a
-    thread holding the GIL for a few milliseconds of table building would otherwise idle a core
-    each time.
+    While the chunks run, BLAS has one thread (`quadctl._blas.one_blas_thread`) and Python's
+    thread switch interval is `SWITCH_INTERVAL` (0.5 ms, not the default 5 ms): a run that ends
+    needs the GIL back to start the next one, and with short missions (5 s, ~1 ms of compiled
+    work) a thread holding the GIL for a few milliseconds of table building would otherwise idle
+    a core each time.
 
     On an interrupt or an error, the chunks in flight stop after their current run; those that
     had completed are still written (no finished work is lost); then the first exception is
@@ -752,7 +701,7 @@ def _run_local(plan, todo, finish):
     switch = sys.getswitchinterval()
     sys.setswitchinterval(min(switch, SWITCH_INTERVAL))
     try:
-        with single_threaded_blas():
+        with one_blas_thread():
             _run_chunks(plan, todo, finish)
     finally:
         sys.setswitchinterval(switch)

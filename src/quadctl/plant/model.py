@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 from quadctl._jit import hot
-from quadctl._vecmath import sincos, sincos_lanes
+from quadctl._vecmath import clip, sincos, sincos_lanes
 
 from quadctl.plant.params import (
     PP_A, PP_ALLOC, PP_DX, PP_DY, PP_DZ, PP_FMAX, PP_FMIN, PP_G, PP_GE, PP_L, PP_MIX, PP_S1,
@@ -155,7 +155,7 @@ def _clipped_force(p, i, u):
     """Rotor force F_i = (MIX u)_i of the mixer, clipped to the rotor's range."""
     F = (p[PP_MIX + 4 * i] * u[0] + p[PP_MIX + 4 * i + 1] * u[1]
          + p[PP_MIX + 4 * i + 2] * u[2] + p[PP_MIX + 4 * i + 3] * u[3])
-    return min(max(F, p[PP_FMIN]), p[PP_FMAX])
+    return clip(F, p[PP_FMIN], p[PP_FMAX])
 
 
 @hot

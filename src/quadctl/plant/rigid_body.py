@@ -46,6 +46,7 @@ from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from quadctl._jit import ERROR_MODEL, hot
 from quadctl._params import Params
+from quadctl._vecmath import clip
 from quadctl.plant.model import ground_effect
 
 # --- state layout ---------------------------------------------------------------------------
@@ -526,15 +527,6 @@ def _rotor_wrench(rx, ry, rz, d, w, ax, ay, az, wx, wy, wz, k_eta, k_m, k_d, k_z
 
 
 @hot
-def _clip(value, lo, hi):
-    """min(max(value, lo), hi), written out as numba's min and max compute it (`max(a, b)` is
-    b if b > a else a, `min(a, b)` b if b < a else a; NaN stays NaN): the same bits, but as
-    two selects, where the builtins are calls that keep a lane loop from vectorising."""
-    above = lo if lo > value else value
-    return hi if hi < above else above
-
-
-@hot
 def rb_derivative(x, w_cmd, wind, p):
     """dx/dt of the rigid-body state x (17, tuple or array) as a 17-tuple.
 
@@ -607,8 +599,8 @@ def rb_derivative(x, w_cmd, wind, p):
     # Motor lag toward the clipped command.
     lo, hi, k = p[RB_WMIN], p[RB_WMAX], p[RB_INV_TAU]
     return (x[3], x[4], x[5], dvx, dvy, dvz, dqw, dqx, dqy, dqz, dwx, dwy, dwz,
-            k * (_clip(w_cmd[0], lo, hi) - x[13]), k * (_clip(w_cmd[1], lo, hi) - x[14]),
-            k * (_clip(w_cmd[2], lo, hi) - x[15]), k * (_clip(w_cmd[3], lo, hi) - x[16]))
+            k * (clip(w_cmd[0], lo, hi) - x[13]), k * (clip(w_cmd[1], lo, hi) - x[14]),
+            k * (clip(w_cmd[2], lo, hi) - x[15]), k * (clip(w_cmd[3], lo, hi) - x[16]))
 
 
 # `rb_derivative` compiled on its own (called, not inlined): the RK4 stages and the Python
@@ -811,7 +803,7 @@ def saturate_thrusts(T, Mx, My, Mz, p):
     beta >= 0 and beta <= 1 are two more lines). The final clip only removes rounding.
     """
     lo, hi = p[RB_FMIN], p[RB_FMAX]
-    Tc = _clip(T, p[RB_TMIN], p[RB_TMAX])
+    Tc = clip(T, p[RB_TMIN], p[RB_TMAX])
     a1, a2, a3, a4 = wrench_to_thrusts(Tc, 0.0, 0.0, 0.0, p)
     b1, b2, b3, b4 = wrench_to_thrusts(0.0, Mx, My, 0.0, p)
     c1, c2, c3, c4 = wrench_to_thrusts(0.0, 0.0, 0.0, Mz, p)
@@ -834,8 +826,8 @@ def saturate_thrusts(T, Mx, My, Mz, p):
     for k in range(4):
         beta = min(beta, windows[k][2] + windows[k][3] * alpha)
     beta = max(beta, 0.0)
-    return (_clip(a1 + alpha * b1 + beta * c1, lo, hi), _clip(a2 + alpha * b2 + beta * c2, lo, hi),
-            _clip(a3 + alpha * b3 + beta * c3, lo, hi), _clip(a4 + alpha * b4 + beta * c4, lo, hi))
+    return (clip(a1 + alpha * b1 + beta * c1, lo, hi), clip(a2 + alpha * b2 + beta * c2, lo, hi),
+            clip(a3 + alpha * b3 + beta * c3, lo, hi), clip(a4 + alpha * b4 + beta * c4, lo, hi))
 
 
 @hot
@@ -844,8 +836,8 @@ def thrusts_to_speeds(f1, f2, f3, f4, p):
     thrust taken as zero and the speed clipped to [w_min, w_max]."""
     k = 1.0 / p[RB_KETA]
     lo, hi = p[RB_WMIN], p[RB_WMAX]
-    return (_clip(math.sqrt(max(f1, 0.0) * k), lo, hi), _clip(math.sqrt(max(f2, 0.0) * k), lo, hi),
-            _clip(math.sqrt(max(f3, 0.0) * k), lo, hi), _clip(math.sqrt(max(f4, 0.0) * k), lo, hi))
+    return (clip(math.sqrt(max(f1, 0.0) * k), lo, hi), clip(math.sqrt(max(f2, 0.0) * k), lo, hi),
+            clip(math.sqrt(max(f3, 0.0) * k), lo, hi), clip(math.sqrt(max(f4, 0.0) * k), lo, hi))
 
 
 @hot

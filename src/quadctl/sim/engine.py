@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadctl._blas import one_blas_thread
 from quadctl.experiments.schema import Scenario
 from quadctl.reference.smoothstep import N_REF
 from quadctl.sensors.estimation import N_MEAS, draw_noise
@@ -40,7 +41,16 @@ class KernelInputs:
 
 
 def kernel_inputs(scenario: Scenario) -> KernelInputs:
-    """Flatten a scenario into the kernel's inputs (everything but the random generators)."""
+    """Flatten a scenario into the kernel's inputs (everything but the random generators).
+
+    The controller's and the plant's setup algebra runs on one BLAS thread
+    (`quadctl._blas.one_blas_thread`): OpenBLAS's threads would otherwise spin on the cores
+    for ~0.1 s after it, beside the runs that follow."""
+    with one_blas_thread():
+        return _kernel_inputs(scenario)
+
+
+def _kernel_inputs(scenario: Scenario) -> KernelInputs:
     sim = scenario.sim
     mission = scenario.mission
     plant = scenario.plant

@@ -48,6 +48,7 @@ from pydantic import Field
 
 from quadctl._jit import fixed_tuple, flat
 from quadctl._jit import lane as at
+from quadctl._vecmath import clip, sincos, sincos_lanes
 from quadctl.reference.smoothstep import N_REF
 from quadctl.control.interface import (
     R_ACC, R_DPSI, R_JERK, R_POS, R_PSI, R_VEL, Y_EULER, Y_EULER_RATES, Y_OMEGA, Y_POS, Y_R,
@@ -75,8 +76,21 @@ GE_INTERNALS = ("e_R_x", "e_R_y", "e_R_z", "e_Omega_x", "e_Omega_y", "e_Omega_z"
 
 @compiled
 def euler_trig(phi, theta):
-    """(sin phi, cos phi, sin theta, cos theta) by libm."""
-    return math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    """(sin phi, cos phi, sin theta, cos theta) by `quadctl._vecmath.sincos` (within 2 ulp of
+    libm; libm itself beyond SINCOS_MAX), the formula the lane step vectorises (0.7.0; libm's
+    before)."""
+    sph, cph = sincos(phi)
+    sth, cth = sincos(theta)
+    return sph, cph, sth, cth
+
+
+@compiled
+def euler_trig_lanes(phi, theta):
+    """`euler_trig` without a branch, for loops over lanes: NaN beyond SINCOS_MAX
+    (`quadctl._vecmath.sincos_lanes`), where the lane then takes the scalar step."""
+    sph, cph = sincos_lanes(phi)
+    sth, cth = sincos_lanes(theta)
+    return sph, cph, sth, cth
 
 
 @compiled
@@ -107,7 +121,7 @@ def euler_accelerations(phi, theta, dphi, dtheta, dpsi, ap, aq, ar):
 
     the body rates of `quadctl.sensors.estimation.complete_measurement`. Singular at
     cos theta = 0 (the engine stops a run at |theta| = 90 deg). The sines and cosines are
-    libm's (`euler_trig`)."""
+    `euler_trig`'s."""
     sph, cph, sth, cth = euler_trig(phi, theta)
     return euler_accelerations_trig(sph, cph, sth, cth, dphi, dtheta, dpsi, ap, aq, ar)
 
@@ -115,11 +129,6 @@ def euler_accelerations(phi, theta, dphi, dtheta, dpsi, ap, aq, ar):
 @compiled
 def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-
-
-@compiled
-def _clip(v, lo, hi):
-    return min(max(v, lo), hi)
 
 
 @compiled
@@ -246,7 +255,7 @@ def geometric_u_law(cp, y, r, cps, sps, trig):
     ddphi, ddtheta, ddpsi = euler_accelerations_trig(
         sph, cph, sth, cth, y[Y_EULER_RATES], y[Y_EULER_RATES + 1], y[Y_EULER_RATES + 2],
         ap, aq, ar)
-    u = (_clip(f / cp[GE_M], cp[GE_U1MIN], cp[GE_U1MAX]), ddphi / cp[GE_L], ddtheta / cp[GE_L],
+    u = (clip(f / cp[GE_M], cp[GE_U1MIN], cp[GE_U1MAX]), ddphi / cp[GE_L], ddtheta / cp[GE_L],
          ddpsi)
     return u, internals
 
@@ -269,7 +278,7 @@ def geometric_wrench_law(cp, y, r, cps, sps):
     Wy = y[Y_OMEGA + 1]
     Wz = y[Y_OMEGA + 2]
     gx, gy, gz = _cross(Wx, Wy, Wz, J1 * Wx, J2 * Wy, J3 * Wz)
-    u = (m * _clip(f / m, cp[GE_U1MIN], cp[GE_U1MAX]), nx + gx - J1 * cx, ny + gy - J2 * cy,
+    u = (m * clip(f / m, cp[GE_U1MIN], cp[GE_U1MAX]), nx + gx - J1 * cx, ny + gy - J2 * cy,
          nz + gz - J3 * cz)
     return u, internals
 
@@ -328,25 +337,19 @@ def geometric_step(cp, cs, t, y, r, u, internals, work):
 def geometric_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     """`geometric_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`): column
     l of Y, U, INT, W is lane l's. cos psi_d, sin psi_d are taken once (the lanes share the
-    reference); a first loop over the lanes takes libm's sines and cosines of each lane's
-    measured phi and theta (`euler_trig`, the calls `geometric_step` makes) into rows 0-3 of W;
-    the second is `geometric_u_law`, which LLVM vectorises. Every lane gets `geometric_step`'s
-    bits, so none needs the engine's scalar fall-back."""
+    reference); then one loop over the lanes, `geometric_u_law` with the branch-free sines and
+    cosines of each lane's measured phi and theta (`euler_trig_lanes`), which LLVM vectorises.
+    Every lane gets `geometric_step`'s bits; a lane beyond SINCOS_MAX comes out NaN and takes
+    the engine's scalar fall-back, `geometric_step` itself. Until 0.6 the sines and cosines
+    were libm's, in a loop of their own that LLVM could not vectorise."""
     rt = fixed_tuple(r, N_REF)
     cps = math.cos(rt[R_PSI])
     sps = math.sin(rt[R_PSI])
     ys = flat(Y)
     us = flat(U)
     it = flat(INT)
-    ws = flat(W)
     for i in range(n):
-        sph, cph, sth, cth = euler_trig(ys[at(Y_EULER, i)], ys[at(Y_EULER + 1, i)])
-        ws[at(0, i)] = sph
-        ws[at(1, i)] = cph
-        ws[at(2, i)] = sth
-        ws[at(3, i)] = cth
-    for i in range(n):
-        trig = (ws[at(0, i)], ws[at(1, i)], ws[at(2, i)], ws[at(3, i)])
+        trig = euler_trig_lanes(ys[at(Y_EULER, i)], ys[at(Y_EULER + 1, i)])
         uu, iv = geometric_u_law(cp, _y_lane(ys, i), rt, cps, sps, trig)
         _put_lane(us, it, i, uu, iv)
 

@@ -44,6 +44,7 @@ from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
 from quadctl._jit import fixed_tuple, flat, lane12
 from quadctl._jit import lane as at
+from quadctl._vecmath import clip
 from quadctl.reference.smoothstep import N_REF
 from quadctl.control.interface import (
     R_ACC, R_DDPSI, R_DPSI, R_JERK, R_POS, R_PSI, R_SNAP, R_VEL, Y_EULER, Y_EULER_RATES, Y_POS,
@@ -176,7 +177,7 @@ def lqr_law(cp, y, r, c, s):
     e10 = y[Y_EULER_RATES + 1] - jhx / g
     e11 = y[Y_EULER_RATES + 2] - r[R_DPSI]
     u1 = g + r[R_ACC + 2] - _krow(cp, 0, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11)
-    u = (min(max(u1, cp[LQ_U1MIN]), cp[LQ_U1MAX]),
+    u = (clip(u1, cp[LQ_U1MIN], cp[LQ_U1MAX]),
          -shy / (g * l) - _krow(cp, 1, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11),
          shx / (g * l) - _krow(cp, 2, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11),
          r[R_DDPSI] - _krow(cp, 3, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11))

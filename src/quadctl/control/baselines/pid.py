@@ -49,7 +49,8 @@ from typing import Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from quadctl.control.baselines.geometric import _clip, _cross, euler_accelerations
+from quadctl._vecmath import clip
+from quadctl.control.baselines.geometric import _cross, euler_accelerations
 from quadctl.control.interface import (
     R_ACC, R_DPSI, R_POS, R_PSI, R_VEL, Y_EULER, Y_EULER_RATES, Y_OMEGA, Y_POS, Y_R, Y_VEL,
     Controller, compiled,
@@ -178,8 +179,8 @@ def attitude_p(cp, R, bx, by, bz):
     if m0 < 0.0:
         m0 = -m0
         m3 = -m3
-    m0 = _clip(m0, -1.0, 1.0)
-    m3 = _clip(m3, -1.0, 1.0)
+    m0 = clip(m0, -1.0, 1.0)
+    m3 = clip(m3, -1.0, 1.0)
     w = cp[PI_YAW_W]
     e0, e1, e2, e3 = quat_mul(red0, red1, red2, red3, math.cos(w * math.acos(m0)), 0.0, 0.0,
                               math.sin(w * math.asin(m3)))
@@ -205,7 +206,7 @@ def pid_step(cp, cs, t, y, r, u, internals, work):
     if vh > cp[PI_V_XY]:
         vsx *= cp[PI_V_XY] / vh
         vsy *= cp[PI_V_XY] / vh
-    vsz = _clip(vsz, -cp[PI_V_DOWN], cp[PI_V_UP])
+    vsz = clip(vsz, -cp[PI_V_DOWN], cp[PI_V_UP])
     # 2. Velocity PID -> acceleration setpoint, with the reference acceleration as
     # feed-forward; D on the model's acceleration from the last thrust and the measured R.
     u1p = cs[PS_U1]
@@ -236,15 +237,15 @@ def pid_step(cp, cs, t, y, r, u, internals, work):
     u1 = (g + asz) / bzz
     sat_hi = u1 >= cp[PI_U1MAX]
     sat_lo = u1 <= cp[PI_U1MIN]
-    u1 = _clip(u1, cp[PI_U1MIN], cp[PI_U1MAX])
+    u1 = clip(u1, cp[PI_U1MIN], cp[PI_U1MAX])
     # Clamping anti-windup of the velocity integrators.
     ki = cp[PI_KIV_XY] * T
     lim = cp[PI_IV_MAX]
     if not (tilt_limited and evx * asx + evy * asy > 0.0):
-        cs[PS_IV] = _clip(cs[PS_IV] + ki * evx, -lim, lim)
-        cs[PS_IV + 1] = _clip(cs[PS_IV + 1] + ki * evy, -lim, lim)
+        cs[PS_IV] = clip(cs[PS_IV] + ki * evx, -lim, lim)
+        cs[PS_IV + 1] = clip(cs[PS_IV + 1] + ki * evy, -lim, lim)
     if not ((sat_hi and evz > 0.0) or (sat_lo and evz < 0.0)):
-        cs[PS_IV + 2] = _clip(cs[PS_IV + 2] + cp[PI_KIV_Z] * T * evz, -lim, lim)
+        cs[PS_IV + 2] = clip(cs[PS_IV + 2] + cp[PI_KIV_Z] * T * evz, -lim, lim)
     # Attitude setpoint from the thrust axis and psi_d (ControlMath::bodyzToAttitude).
     cps = math.cos(r[R_PSI])
     sps = math.sin(r[R_PSI])
@@ -255,9 +256,9 @@ def pid_step(cp, cs, t, y, r, u, internals, work):
     R = (y[Y_R], y[Y_R + 1], r02, y[Y_R + 3], y[Y_R + 4], r12, y[Y_R + 6], y[Y_R + 7], r22)
     wsp, wsq, wsr = attitude_p(cp, R, (bxx, bxy, bxz), (byx, byy, byz), (bzx, bzy, bzz))
     dpsi_d = r[R_DPSI]
-    wsp = _clip(wsp + y[Y_R + 6] * dpsi_d, -cp[PI_RATE_MAX], cp[PI_RATE_MAX])
-    wsq = _clip(wsq + y[Y_R + 7] * dpsi_d, -cp[PI_RATE_MAX + 1], cp[PI_RATE_MAX + 1])
-    wsr = _clip(wsr + r22 * dpsi_d, -cp[PI_RATE_MAX + 2], cp[PI_RATE_MAX + 2])
+    wsp = clip(wsp + y[Y_R + 6] * dpsi_d, -cp[PI_RATE_MAX], cp[PI_RATE_MAX])
+    wsq = clip(wsq + y[Y_R + 7] * dpsi_d, -cp[PI_RATE_MAX + 1], cp[PI_RATE_MAX + 1])
+    wsr = clip(wsr + r22 * dpsi_d, -cp[PI_RATE_MAX + 2], cp[PI_RATE_MAX + 2])
     # 5. Body-rate PID -> body angular acceleration; D on the low-passed derivative of the
     # measured rate.
     Wp = y[Y_OMEGA]
@@ -277,9 +278,9 @@ def pid_step(cp, cs, t, y, r, u, internals, work):
     fp = max(0.0, 1.0 - (ep / I_FACTOR_RATE) ** 2)
     fq = max(0.0, 1.0 - (eq / I_FACTOR_RATE) ** 2)
     fr = max(0.0, 1.0 - (er / I_FACTOR_RATE) ** 2)
-    cs[PS_IR] = _clip(cs[PS_IR] + fp * cp[PI_KIR] * ep * T, -ilim, ilim)
-    cs[PS_IR + 1] = _clip(cs[PS_IR + 1] + fq * cp[PI_KIR + 1] * eq * T, -ilim, ilim)
-    cs[PS_IR + 2] = _clip(cs[PS_IR + 2] + fr * cp[PI_KIR + 2] * er * T, -ilim, ilim)
+    cs[PS_IR] = clip(cs[PS_IR] + fp * cp[PI_KIR] * ep * T, -ilim, ilim)
+    cs[PS_IR + 1] = clip(cs[PS_IR + 1] + fq * cp[PI_KIR + 1] * eq * T, -ilim, ilim)
+    cs[PS_IR + 2] = clip(cs[PS_IR + 2] + fr * cp[PI_KIR + 2] * er * T, -ilim, ilim)
     cs[PS_W] = Wp
     cs[PS_W + 1] = Wq
     cs[PS_W + 2] = Wr

@@ -150,6 +150,19 @@ def test_ground_effect_support_and_continuity():
     assert np.all(gr[:-1] > 0) and np.all(np.diff(gr) < 0)
 
 
+def test_ground_effect_array_has_the_bits_of_the_scalar_function():
+    """The numpy form (Result.derived's g_r) is the compiled function's IEEE operations."""
+    from quadctl.plant.model import ground_effect_array
+
+    A, z_cg, z0 = 1.7, 0.13, 1.2
+    rng = np.random.default_rng(3)
+    zs = np.concatenate([rng.uniform(-0.5, 2.0, 2000), [0.0, -0.0, 1e-300, z0, np.nextafter(z0, 2),
+                                                      np.nan, np.inf, -np.inf]])
+    got = ground_effect_array(zs, A, z_cg, z0)
+    want = np.array([ground_effect(z, A, z_cg, z0) for z in zs])
+    assert got.tobytes() == want.tobytes()
+
+
 def test_ground_effect_at_the_ground_with_defaults():
     """SPEC section 1: z_cg = 0.5 gives g_r(0+) = 1.79 m/s^2 (about 0.18 g)."""
     pp = PlantParams()

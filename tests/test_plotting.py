@@ -529,3 +529,66 @@ def test_fork_map_keeps_order_and_leaves_no_worker_behind(request):
             signal.signal(signal.SIGALRM, previous)
         assert multiprocessing.active_children() == []
     assert forked == [1, 1, 1]
+
+
+def _arrays(i):
+    import numpy as np
+
+    rng = np.random.default_rng(i)
+    return {"i": i, "small": np.arange(3.0), "mask": rng.random(70_001) < 0.5,
+            "x": rng.standard_normal((40_000, 3)), "f": np.asfortranarray(rng.random((300, 70))),
+            "empty": np.zeros((0, 12))}
+
+
+def _same_arrays(a, b):
+    import numpy as np
+
+    assert a.keys() == b.keys() and a["i"] == b["i"]
+    for k in a:
+        if k != "i":
+            assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape
+            assert np.array_equal(a[k], b[k])
+
+
+def test_pack_sends_large_buffers_through_a_file_and_unpack_maps_it(tmp_path, monkeypatch):
+    """The results of fork_map's workers: large buffers out of the pickle, into one spool
+    file; mapped back aligned, writable and private, and the file removed."""
+    from quadctl.plotting import render
+
+    monkeypatch.setattr(render, "_SPOOL", str(tmp_path))
+    value = _arrays(7)
+    data, path, spans = render._pack(value, 0)
+    assert path is not None and len(spans) == 3          # mask, x, f; not small nor empty
+    assert len(data) < 4096                              # the arrays' data is not in the pickle
+    back = render._unpack((data, path, spans))
+    assert not (tmp_path / "0").exists() and list(tmp_path.iterdir()) == []
+    _same_arrays(back, value)
+    for k in ("mask", "x", "f"):
+        assert back[k].flags.writeable and back[k].flags.aligned
+    assert back["f"].flags.f_contiguous
+    back["x"][0, 0] = 123.0                              # private: the source is untouched
+    assert value["x"][0, 0] != 123.0
+    small = render._pack({"a": 1}, 1)
+    assert small[1] is None and render._unpack(small) == {"a": 1}
+
+
+def test_fork_map_returns_arrays_intact_and_calls_meanwhile_once(request):
+    if _in_a_fresh_process(request):
+        return
+    import multiprocessing
+    import os
+
+    from quadctl.plotting import render
+    from quadctl.plotting.render import fork_map
+
+    calls = []
+    out = fork_map(_arrays, range(5), workers=2, meanwhile=lambda: calls.append(os.getpid()))
+    got = list(out)
+    assert calls == [os.getpid()]
+    for i, g in enumerate(got):
+        _same_arrays(g, _arrays(i))
+    assert not os.path.exists(render._SPOOL)             # the spool directory is removed
+    assert multiprocessing.active_children() == []
+    calls.clear()
+    assert list(fork_map(_nap, [3], meanwhile=lambda: calls.append(1))) == [9]   # no fork
+    assert calls == [1]

@@ -85,7 +85,8 @@ def cached_study():
 
 def invoke_on(study, monkeypatch, *args):
     """`quadctl reproduce ARGS` with the study's simulations replaced by `study`."""
-    monkeypatch.setattr(reproduce_module, "run_study", lambda n, progress=None: study)
+    monkeypatch.setattr(reproduce_module, "run_study",
+                        lambda n, progress=None, meanwhile=None: study)
     return invoke("reproduce", *args)
 
 

@@ -284,6 +284,7 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
         ReportDirectoryError,
         check_report_directory,
         fmt_measured,
+        prepare_report,
         write_report,
     )
     from quadctl.experiments.reproduce import run_study
@@ -315,7 +316,7 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
     def progress(done, total, what):
         click.echo(f"[{done:2d}/{total}] {what}", err=True)
 
-    study = run_study(seeds, progress=progress)
+    study = run_study(seeds, progress=progress, meanwhile=prepare_report)
     click.echo("writing figures and report ...", err=True)
     claims = write_report(study, out, thresholds=thresholds, formats=fmts,
                           started=t0,

@@ -27,8 +27,10 @@ def slack_values(x, u1, r1, r2):
     of (5)-(6) at the true attitude. Works on scalars or arrays (rows of x)."""
     x = np.asarray(x)
     phi, theta, psi = x[..., 3], x[..., 4], x[..., 5]
-    ax = np.cos(phi) * np.sin(theta) * np.cos(psi) + np.sin(phi) * np.sin(psi)
-    ay = np.cos(phi) * np.sin(theta) * np.sin(psi) - np.sin(phi) * np.cos(psi)
+    cph_sth, sph = np.cos(phi) * np.sin(theta), np.sin(phi)
+    cps, sps = np.cos(psi), np.sin(psi)
+    ax = cph_sth * cps + sph * sps
+    ay = cph_sth * sps - sph * cps
     return r1 - ax * u1, r2 - ay * u1
 
 

@@ -126,6 +126,16 @@ def check_report_directory(out) -> Path:
     return out
 
 
+def prepare_report() -> None:
+    """Load what `write_report` needs beyond the study (matplotlib and the figure code, ~0.6 s)
+    and hash the package's code for the figures' keys, ahead of it: `quadctl reproduce` has
+    this done while the study's worker processes fly the runs."""
+    import quadctl.plotting.figures  # noqa: F401 - imported for its side effect: loaded
+    from quadctl.plotting.render import _code_digest
+
+    _code_digest()
+
+
 def write_report(study, out, *, thresholds=None, formats=("png", "svg"), started=None,
                  command="quadctl reproduce"):
     """Write the report of `study` into `out`; returns the list of ClaimResult.

@@ -93,18 +93,22 @@ def _mean_summary(name, scenario, n_seeds, extra, rows) -> dict:
 
 
 def run_study(n_seeds: int = 5, progress: Callable[[int, int, str], None] | None = None, *,
-              league: bool = True, workers: int | None = None) -> Study:
+              league: bool = True, workers: int | None = None,
+              meanwhile: Callable[[], object] | None = None) -> Study:
     """Run the whole study. `progress(done, total, what)` is called before each scenario's runs
     are taken in. `league` adds `quadctl compare`'s league of the paper's controllers and the
     baselines (the report's "Beyond the paper" section). `workers`: processes the runs are
-    shared out to (default: the cores available; 1 runs them all in this process)."""
+    shared out to (default: the cores available; 1 runs them all in this process).
+    `meanwhile()` is called in this process while the workers fly the runs (e.g.
+    `quadctl.analysis.report.prepare_report`, as `quadctl reproduce` does)."""
     if n_seeds < 1:
         raise ValueError(f"n_seeds = {n_seeds}: must be at least 1")
     with one_blas_thread():    # no BLAS threads spinning beside the runs (see quadctl._blas)
-        return _run_study(n_seeds, progress, league=league, workers=workers)
+        return _run_study(n_seeds, progress, league=league, workers=workers,
+                          meanwhile=meanwhile)
 
 
-def _run_study(n_seeds, progress, *, league, workers) -> Study:
+def _run_study(n_seeds, progress, *, league, workers, meanwhile) -> Study:
     study = Study(n_seeds=n_seeds)
     names = study_scenarios()
     total = len(names) + len(RATE_STUDY_HZ) + len(FILTER_STUDY_TAU)
@@ -129,7 +133,8 @@ def _run_study(n_seeds, progress, *, league, workers) -> Study:
     runs = [(sc, s, isinstance(what, str), isinstance(what, str) and s == seeds[0])
             for _, sc, seeds, what in groups for s in seeds]
     # The league (batches of its own) first, so that it runs beside the study's runs.
-    done_runs = fork_map(_run, ([(_LEAGUE, n_seeds)] if league else []) + runs, workers)
+    done_runs = fork_map(_run, ([(_LEAGUE, n_seeds)] if league else []) + runs, workers,
+                         meanwhile=meanwhile)
     if league:
         study.league = next(done_runs)
     for done, (text, sc, seeds, what) in enumerate(groups):

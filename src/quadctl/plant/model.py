@@ -32,6 +32,16 @@ def ground_effect(z, A, z_cg, z0):
     return 0.0
 
 
+def ground_effect_array(z, A, z_cg, z0):
+    """`ground_effect` of every height in the array `z`, with the same IEEE operations in the
+    same order (numpy's float64 arithmetic), so the same bits as calling it on each."""
+    z = np.asarray(z, dtype=float)
+    inside = (z > 0.0) & (z <= z0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = A / ((z + z_cg) * (z + z_cg)) - A / ((z0 + z_cg) * (z0 + z_cg))
+    return np.where(inside, g, 0.0)
+
+
 @hot
 def attitude_trig(x):
     """(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi) of the state x

@@ -223,11 +223,16 @@ def _call(job):
 _ITEMS: list = []
 
 
-def fork_map(fn: Callable, items: Sequence, workers: int | None = None):
+def fork_map(fn: Callable, items: Sequence, workers: int | None = None, *,
+             meanwhile: Callable[[], object] | None = None):
     """``fn(item)`` for every item, in order, as an iterator, computed by `workers` processes
     (default: one per core) forked from this one when there are several items and fork is
     safe (`fn` and the items need not be picklable, only the results); else one after the
-    other in this process.
+    other in this process. `meanwhile()` is called in this process once the workers run (before
+    the first result is taken), or first when there are none: work of its own for this
+    process while it would wait.
+
+    Results come back through a file on a memory file system (`_pack`), not the pool's pipe.
 
     The workers ignore Ctrl-C. An interrupt, an error in `fn` (raised here as itself) or a
     worker that dies stops them all before the exception propagates: none is left running.
@@ -236,15 +241,20 @@ def fork_map(fn: Callable, items: Sequence, workers: int | None = None):
     """
     n = min(workers or _cores(), len(items))
     if n <= 1 or not _can_fork():
+        if meanwhile is not None:
+            meanwhile()
         return map(fn, items)
-    return _forked(fn, list(items), n)
+    return _forked(fn, list(items), n, meanwhile)
 
 
-def _forked(fn, items, n):
+def _forked(fn, items, n, meanwhile=None):
     import multiprocessing
+    import tempfile
 
-    global _ITEMS
+    global _ITEMS, _SPOOL
     _ITEMS = [(fn, item) for item in items]     # read by the forked workers
+    shm = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+    _SPOOL = tempfile.mkdtemp(prefix="quadctl-results-", dir=shm)
     before = set(multiprocessing.active_children())
     mask = _hold_sigint()                       # no Ctrl-C half-way through the forks
     try:
@@ -256,6 +266,8 @@ def _forked(fn, items, n):
     try:
         _release_sigint(mask)                   # a Ctrl-C held back is raised here
         results = [pool.apply_async(_call_item, (i,)) for i in range(len(items))]  # all queued
+        if meanwhile is not None:
+            meanwhile()
         for result in results:
             while not result.ready():
                 result.wait(0.25)
@@ -263,7 +275,7 @@ def _forked(fn, items, n):
                     # Killed (out of memory, a signal): its task would never be answered.
                     raise RuntimeError("a worker process died (exit code "
                                        f"{[p.exitcode for p in workers if p.exitcode]})")
-            yield result.get()
+            yield _unpack(result.get())
         pool.close()
     except BaseException:
         pool.terminate()                        # nothing is left running after this
@@ -271,11 +283,63 @@ def _forked(fn, items, n):
     finally:
         pool.join()
         _ITEMS = []
+        shutil.rmtree(_SPOOL, ignore_errors=True)
+
+
+_SPOOL = ""
+# Buffers of a result at least this large leave the worker through a file in `_SPOOL` rather
+# than the pool's pipe (see `_pack`).
+SPOOL_MIN_BYTES = 1 << 16
 
 
 def _call_item(i: int):
     fn, item = _ITEMS[i]
-    return fn(item)
+    return _pack(fn(item), i)
+
+
+def _pack(value, i: int):
+    """`value` pickled (protocol 5) with its large buffers (numpy arrays' data) written to one
+    file of `_SPOOL`, a memory file system where there is one; `_unpack` maps that file.
+
+    A pool's pipe moves ~250 MB/s here (pickled by the worker, read and unpickled by a thread
+    of the parent): a recorded 45 s run (~28 MB) took ~0.1 s to come back, and the parent
+    takes the results in one at a time. Through the file it is one copy in the worker and
+    none in the parent."""
+    import pickle
+
+    buffers = []
+    data = pickle.dumps(value, protocol=5,
+                        buffer_callback=lambda b: b.raw().nbytes < SPOOL_MIN_BYTES
+                        or buffers.append(b))
+    if not buffers:
+        return data, None, ()
+    path = os.path.join(_SPOOL, f"{os.getpid()}-{i}")
+    spans, at = [], 0
+    with open(path, "wb") as f:
+        for b in buffers:
+            raw = b.raw()
+            f.write(raw)
+            spans.append((at, raw.nbytes))
+            pad = -raw.nbytes % 64              # every buffer starts 64-byte aligned
+            f.write(bytes(pad))
+            at += raw.nbytes + pad
+    return data, path, tuple(spans)
+
+
+def _unpack(packed):
+    """The value `_pack` wrote: its buffers are views of the file, mapped copy-on-write (so
+    writable, and private to this process), which is then removed (the map keeps it)."""
+    import mmap
+    import pickle
+
+    data, path, spans = packed
+    if path is None:
+        return pickle.loads(data)
+    with open(path, "rb") as f:
+        view = memoryview(mmap.mmap(f.fileno(), 0, flags=mmap.MAP_PRIVATE,
+                                    prot=mmap.PROT_READ | mmap.PROT_WRITE))
+    os.unlink(path)
+    return pickle.loads(data, buffers=[view[at:at + size] for at, size in spans])
 
 
 def _hold_sigint():

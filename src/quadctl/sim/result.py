@@ -12,7 +12,7 @@ import numpy as np
 
 from quadctl.plant.mixer import inputs_to_forces
 from quadctl.plant.model import INPUT_NAMES, STATE_NAMES
-from quadctl.plant.model import ground_effect as _ground_effect
+from quadctl.plant.model import ground_effect_array
 
 REF_COLUMNS = ("x_d", "y_d", "z_d", "psi_d", "dx_d", "dy_d", "dz_d")
 _REF_INDEX = (0, 1, 2, 15, 3, 4, 5)
@@ -133,7 +133,7 @@ class Result:
         sliding mode the true slack inputs u5, u6."""
         p = self.scenario.plant
         z = self.x[:, 2]
-        gr = np.array([_ground_effect(zi, p.A, p.z_cg, p.z0) for zi in z]) if p.ground_effect \
+        gr = ground_effect_array(z, p.A, p.z_cg, p.z0) if p.ground_effect \
             else np.zeros_like(z)
         out = {"g_r": gr}
         if p.kind == "rigid-body":

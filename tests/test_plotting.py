@@ -592,3 +592,35 @@ def test_fork_map_returns_arrays_intact_and_calls_meanwhile_once(request):
     calls.clear()
     assert list(fork_map(_nap, [3], meanwhile=lambda: calls.append(1))) == [9]   # no fork
     assert calls == [1]
+
+
+@pytest.mark.parametrize("runs", [40, 200_000])
+def test_sweep_histograms_fixed_grid_keeps_every_label_inside_and_apart(runs):
+    """`histograms` places its panels by fixed margins (no layout engine): each panel with its
+    tick labels and axis labels lies inside the figure and touches no other, with 1-digit and
+    5-digit run counts on the y axes."""
+    import pandas as pd
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from quadctl.plotting.sweep_figures import KEY_METRICS, histograms
+
+    rng = np.random.default_rng(0)
+    table = pd.DataFrame({k: rng.normal(0.05, 0.005, runs) for k, _ in KEY_METRICS})
+    table["status"] = "completed"
+    fig = histograms(table)
+    assert fig.get_layout_engine() is None
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    boxes = [ax.get_tightbbox(renderer) for ax in fig.axes]
+    assert len(boxes) == 9
+    assert max(int(t.get_text().replace("−", "-") or 0) for ax in fig.axes
+               for t in ax.get_yticklabels()) >= (1 if runs < 100 else 10_000)
+    for b in boxes:
+        assert b.x0 >= 0 and b.y0 >= 0 and b.x1 <= W and b.y1 <= H, b
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            assert a.x1 <= b.x0 or b.x1 <= a.x0 or a.y1 <= b.y0 or b.y1 <= a.y0, (a, b)
+    title = fig._suptitle.get_window_extent(renderer)
+    assert title.y1 <= H and all(title.y0 >= b.y1 for b in boxes)

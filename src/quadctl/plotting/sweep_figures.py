@@ -40,13 +40,35 @@ def _grid(n: int) -> tuple[int, int]:
     return math.ceil(max(n, 1) / cols), cols
 
 
+# Margins of a grid of panels in inches: left (tick labels and the y label), right, bottom
+# (tick labels and the x label), top (the title), and the gaps between panels.
+GRID_MARGINS_IN = {"left": 0.72, "right": 0.18, "bottom": 0.55, "top": 0.42,
+                   "wgap": 0.95, "hgap": 0.62}
+
+
+def _fixed_grid(fig, rows: int, cols: int) -> None:
+    """Place the panels of a rows x cols grid with fixed margins (`GRID_MARGINS_IN`) instead
+    of a layout engine: constrained layout measured every tick label of the nine panels of
+    `histograms` and took 0.6 s of its 0.85 s on each sweep (the sweep's figure is drawn after
+    the runs, on the command's path to its end)."""
+    w, h = fig.get_size_inches()
+    m = GRID_MARGINS_IN
+    ax_w = (w - m["left"] - m["right"] - (cols - 1) * m["wgap"]) / cols
+    ax_h = (h - m["bottom"] - m["top"] - (rows - 1) * m["hgap"]) / rows
+    fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w, bottom=m["bottom"] / h,
+                        top=1 - m["top"] / h, wspace=m["wgap"] / ax_w, hspace=m["hgap"] / ax_h)
+
+
 def histograms(table, *, bins: int = 30) -> Figure:
     """One histogram per key metric over the completed runs."""
+    from matplotlib.ticker import MaxNLocator
+
     mets = _metrics(table)
     done = table[table["status"] == "completed"]
     rows, cols = _grid(len(mets))
     with style.context():
-        fig = Figure(figsize=(3.6 * cols, 2.7 * rows), layout="constrained")
+        fig = Figure(figsize=(3.6 * cols, 2.7 * rows))
+        _fixed_grid(fig, rows, cols)
         for n, (key, label) in enumerate(mets):
             ax = fig.add_subplot(rows, cols, n + 1)
             v = done[key].to_numpy(dtype=float)
@@ -55,6 +77,7 @@ def histograms(table, *, bins: int = 30) -> Figure:
                 # One filled outline, not a patch per bar: the same pixels, 5x faster to make.
                 ax.hist(v, bins=bins, color="tab:blue", alpha=0.85, histtype="stepfilled")
                 ax.axvline(float(np.median(v)), color="black", linestyle=":", linewidth=1.2)
+            ax.xaxis.set_major_locator(MaxNLocator(nbins=5))   # labels that do not touch
             ax.set_xlabel(label)
             ax.set_ylabel("runs")
         n_done, n_all = len(done), len(table)

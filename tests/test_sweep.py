@@ -20,7 +20,9 @@ import pandas as pd
 
 from quadctl.cli import cli
 from quadctl.experiments.loader import ScenarioError, parse_value
-from quadctl.experiments.sweep import SweepError, chunk_path, plan_sweep, run_sweep
+from quadctl.experiments.sweep import (
+    SweepError, chunk_path, default_directory, plan_sweep, run_sweep,
+)
 from quadctl.experiments.vary import parse_vary, toml_literal
 
 SHORT = {"sim.duration": 1.5}
@@ -543,14 +545,37 @@ def test_runs_of_one_drawn_scenario_go_to_the_batch_side_by_side(monkeypatch):
 
 def test_default_chunk_is_whole_lane_groups_and_the_cli_default():
     """The default chunk is a multiple of the lane group (a chunk of one scenario's runs flies
-    as full groups), and `quadctl sweep --chunk-size` defaults to it."""
+    as full groups): 96 runs of the paper's 45 s missions, more of shorter ones, about
+    CHUNK_STEPS plant steps, and `quadctl sweep --chunk-size` defaults to it."""
     from quadctl._jit import LANES
-    from quadctl.experiments.sweep import DEFAULT_CHUNK_SIZE
+    from quadctl.experiments.sweep import (
+        CHUNK_STEPS, DEFAULT_CHUNK_SIZE, MAX_DEFAULT_CHUNK_SIZE, default_chunk_size,
+    )
     from quadctl.sim.batch import _tasks
 
     assert DEFAULT_CHUNK_SIZE % LANES == 0
+    assert default_chunk_size(45_000) == DEFAULT_CHUNK_SIZE == 96
+    assert default_chunk_size(5_000) == 416
+    assert default_chunk_size(1) == MAX_DEFAULT_CHUNK_SIZE
+    sizes = [default_chunk_size(n) for n in np.geomspace(10, 1e7, 200)]
+    assert all(s % LANES == 0 and DEFAULT_CHUNK_SIZE <= s <= MAX_DEFAULT_CHUNK_SIZE
+               for s in sizes)
+    assert sizes == sorted(sizes, reverse=True)
+    for n in (3_000, 5_000, 10_000):       # the smallest multiple of the lanes at or above
+        s = default_chunk_size(n)
+        assert s * n >= CHUNK_STEPS > (s - LANES) * n
     opt = next(p for p in cli.commands["sweep"].params if p.name == "chunk_size")
-    assert opt.default == DEFAULT_CHUNK_SIZE
+    assert opt.default is None
+    long = plan_sweep("paper-asmc-noise", 10)
+    short = plan_sweep("paper-asmc-noise", 10, sets={"sim.duration": 5.0})
+    assert long.chunk_size == 96 and short.chunk_size == 416
+    assert short.manifest()["chunk_size"] == 416
+    assert plan_sweep("paper-asmc-noise", 10, sets={"sim.duration": 5.0},
+                      chunk_size=96).chunk_size == 96
+    # The default directory names a chunk size only when it is not the mission's default.
+    assert default_directory(long).name == "paper-asmc-noise-10"
+    assert default_directory(plan_sweep("paper-asmc-noise", 10, chunk_size=416)).name != \
+        "paper-asmc-noise-10"
     ki = object()
     tasks = _tasks([ki] * DEFAULT_CHUNK_SIZE, lanes=True)
     assert [len(t) for t in tasks] == [LANES] * (DEFAULT_CHUNK_SIZE // LANES)

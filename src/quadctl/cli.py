@@ -8,6 +8,7 @@ on disk and what to do.
 
 from __future__ import annotations
 
+import gc
 import sys
 from pathlib import Path
 
@@ -361,9 +362,11 @@ def reproduce_cmd(out, seeds, strict, criteria, formats):
               help="Workers of that LocalCluster (default: the cores available).")
 # default: quadctl.experiments.sweep.DEFAULT_CHUNK_SIZE (not imported here: start-up time;
 # tests/test_sweep.py checks that they agree)
-@click.option("--chunk-size", type=click.IntRange(min=1), default=96, show_default=True,
-              help="Runs per chunk (one kernel call, one file; the unit of --resume). With "
-                   "dask, give every worker several chunks.")
+@click.option("--chunk-size", type=click.IntRange(min=1), default=None,
+              help="Runs per chunk (one kernel call, one file; the unit of --resume). "
+                   "Default: about 2 million plant steps per chunk, a multiple of 32, at "
+                   "least 96 (96 runs of 45 s at 1 kHz, 416 of 5 s). With dask, give every "
+                   "worker several chunks.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output directory (default sweeps/<scenario>-<runs>/, and with --vary, --set, "
                    "--seed or --chunk-size sweeps/<scenario>-<runs>-<hash of the plan>/).")
@@ -581,6 +584,13 @@ def main(argv=None):
         cli.main(args=argv, prog_name="quadctl")
     except SystemExit:
         _ignore_interrupts()     # the work is done: a late Ctrl-C has nothing left to stop
+        # The interpreter's teardown collects every object of the process, hundreds of
+        # thousands of them once numba and the kernels are loaded: 0.24 s after an import of
+        # quadctl, 0.41 s after a batch, 0.06 s with them frozen out of the collector (measured
+        # on the 2-core machine of benchmarks/). Exit handlers, open files and finalizers run
+        # as before; only the last cycle collection skips them, which Python does not
+        # promise to finish at exit anyway.
+        gc.freeze()
         raise
 
 

@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from quadctl._blas import one_blas_thread
+from quadctl._jit import LANES
 from quadctl.experiments.loader import (
     ScenarioError,
     apply_override,
@@ -67,6 +68,12 @@ from quadctl.experiments.vary import Vary, parse_vary, toml_literal
 # runs of one scenario flies as full lane groups. With 100 (before 0.6.0) every chunk had 4 runs
 # left over, which took the scalar loop at 2.4x the cost of a run in lanes: 5-8 % of a sweep.
 DEFAULT_CHUNK_SIZE = 96
+# Short missions get larger chunks (`default_chunk_size`): about this many plant steps per chunk,
+# so that a chunk's Python (scenario, table, Parquet file: ~13 ms under the GIL) stays small
+# beside its compiled runs. With 96 runs of 5 s a sweep of 20000 runs reached 0.74 of the
+# kernel's throughput (benchmarks/pipeline.py); with 416, the kernel's.
+CHUNK_STEPS = 2_000_000
+MAX_DEFAULT_CHUNK_SIZE = 2048
 SWITCH_INTERVAL = 0.0005        # Python's thread switch interval while chunks run [s]
 MAX_SEED = 2**63 - 1            # seeds go through int64 arrays in a batch
 MANIFEST = "sweep.json"
@@ -102,6 +109,8 @@ class SweepPlan:
         Runs per chunk (per kernel call and per chunk file).
     scenario_seed : int, optional
         The scenario's own ``sim.seed`` (the default base seed), for the default directory.
+    default_chunk : int, optional
+        `default_chunk_size` of the plan's mission, for the default directory.
     """
 
     scenario: str
@@ -113,6 +122,7 @@ class SweepPlan:
     sets: tuple
     chunk_size: int = DEFAULT_CHUNK_SIZE
     scenario_seed: int | None = field(default=None, repr=False, compare=False)
+    default_chunk: int = field(default=DEFAULT_CHUNK_SIZE, repr=False, compare=False)
 
     @property
     def origin(self) -> str:
@@ -190,9 +200,19 @@ class SweepPlan:
         }
 
 
+def default_chunk_size(plant_steps: float, lanes: int = LANES) -> int:
+    """Runs per chunk for runs of `plant_steps` plant steps each: `DEFAULT_CHUNK_SIZE` (96)
+    for the paper's 45 s missions at 1 kHz, more for shorter ones, about `CHUNK_STEPS` plant
+    steps per chunk; always a multiple of the lane group, at most `MAX_DEFAULT_CHUNK_SIZE`.
+    E.g. 416 for 5 s at 1 kHz."""
+    want = CHUNK_STEPS / max(float(plant_steps), 1.0)
+    size = lanes * math.ceil(want / lanes)
+    return int(min(max(size, DEFAULT_CHUNK_SIZE), MAX_DEFAULT_CHUNK_SIZE))
+
+
 def plan_sweep(scenario: str, runs: int, *, vary: Sequence[str | Vary] = (),
                sets: Mapping[str, Any] | None = None, seed: int | None = None,
-               chunk_size: int = DEFAULT_CHUNK_SIZE) -> SweepPlan:
+               chunk_size: int | None = None) -> SweepPlan:
     """Check a sweep's inputs and fix its plan; raises `ScenarioError` (one line) if invalid.
 
     Parameters
@@ -207,12 +227,13 @@ def plan_sweep(scenario: str, runs: int, *, vary: Sequence[str | Vary] = (),
         Fixed overrides, dotted key to value (as ``--set``).
     seed : int, optional
         Base seed (run i uses seed + i); default the scenario's ``sim.seed``.
-    chunk_size : int
-        Runs per chunk.
+    chunk_size : int, optional
+        Runs per chunk; default `default_chunk_size` of the scenario's mission (with the
+        fixed overrides): 96 runs of 45 s at 1 kHz, 416 of 5 s. Stored in the plan (sweep.json).
     """
     if runs < 1:
         raise SweepError(f"--runs {runs}: must be >= 1")
-    if chunk_size < 1:
+    if chunk_size is not None and chunk_size < 1:
         raise SweepError(f"--chunk-size {chunk_size}: must be >= 1")
     if seed is not None and seed < 0:
         raise SweepError(f"--seed {seed}: must be a non-negative integer")
@@ -232,10 +253,12 @@ def plan_sweep(scenario: str, runs: int, *, vary: Sequence[str | Vary] = (),
         seen.add(v.key)
     data, label = scenario_data(scenario)
     base = build_scenario(data, list(sets.items()), f"scenario '{label}'")
+    default_chunk = default_chunk_size(base.duration / base.sim.dt)
+    chunk_size = default_chunk if chunk_size is None else chunk_size
     plan = SweepPlan(scenario=str(scenario), name=base.name, data=data, runs=int(runs),
                      seed=int(base.sim.seed if seed is None else seed), vary=specs,
                      sets=tuple(sets.items()), chunk_size=int(chunk_size),
-                     scenario_seed=int(base.sim.seed))
+                     scenario_seed=int(base.sim.seed), default_chunk=default_chunk)
     if plan.seed + plan.runs - 1 > MAX_SEED:
         raise SweepError(f"--seed {plan.seed} with --runs {plan.runs}: the last run's seed "
                          f"would exceed {MAX_SEED} (2^63 - 1)")
@@ -488,8 +511,9 @@ class SweepOutcome:
 def default_directory(plan: SweepPlan) -> Path:
     """``sweeps/<name>-<runs>/`` for a sweep of the scenario as it is, else
     ``sweeps/<name>-<runs>-<hash>/`` with a short hash of what the command changes (--vary,
-    --set, --seed other than the scenario's, --chunk-size other than the default), so that two
-    different plans never meet in one default directory."""
+    --set, --seed other than the scenario's, --chunk-size other than the default for its
+    mission, `default_chunk_size`), so that two different plans never meet in one default
+    directory."""
     plain = f"{plan.name}-{plan.runs}"
     changes = {}
     if plan.vary:
@@ -498,7 +522,7 @@ def default_directory(plan: SweepPlan) -> Path:
         changes["set"] = [f"{k}={toml_literal(v)}" for k, v in plan.sets]
     if plan.scenario_seed is None or plan.seed != plan.scenario_seed:
         changes["seed"] = plan.seed
-    if plan.chunk_size != DEFAULT_CHUNK_SIZE:
+    if plan.chunk_size != plan.default_chunk:
         changes["chunk_size"] = plan.chunk_size
     if not changes:
         return Path("sweeps") / plain

@@ -570,6 +570,11 @@ def test_pack_sends_large_buffers_through_a_file_and_unpack_maps_it(tmp_path, mo
     assert value["x"][0, 0] != 123.0
     small = render._pack({"a": 1}, 1)
     assert small[1] is None and render._unpack(small) == {"a": 1}
+    # A spool that cannot be written (full, or gone): the value goes in the pickle instead.
+    monkeypatch.setattr(render, "_SPOOL", str(tmp_path / "missing"))
+    data, path, spans = render._pack(value, 2)
+    assert path is None and len(data) > value["x"].nbytes
+    _same_arrays(render._unpack((data, path, spans)), value)
 
 
 def test_fork_map_returns_arrays_intact_and_calls_meanwhile_once(request):

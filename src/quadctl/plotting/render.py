@@ -315,14 +315,20 @@ def _pack(value, i: int):
         return data, None, ()
     path = os.path.join(_SPOOL, f"{os.getpid()}-{i}")
     spans, at = [], 0
-    with open(path, "wb") as f:
-        for b in buffers:
-            raw = b.raw()
-            f.write(raw)
-            spans.append((at, raw.nbytes))
-            pad = -raw.nbytes % 64              # every buffer starts 64-byte aligned
-            f.write(bytes(pad))
-            at += raw.nbytes + pad
+    try:
+        with open(path, "wb") as f:
+            for b in buffers:
+                raw = b.raw()
+                f.write(raw)
+                spans.append((at, raw.nbytes))
+                pad = -raw.nbytes % 64              # every buffer starts 64-byte aligned
+                f.write(bytes(pad))
+                at += raw.nbytes + pad
+    except OSError:
+        # No room (a container's /dev/shm is often 64 MB) or no spool: through the pipe.
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+        return pickle.dumps(value, protocol=5), None, ()
     return data, path, tuple(spans)
 
 

@@ -31,6 +31,7 @@ def assert_run_equals_simulate(batch, i, scenario, seed):
     assert np.array_equal(batch.final_x[i], r.x[-1])
     assert np.array_equal(batch.final_u[i], r.u[-1])
     assert np.array_equal(batch.kernel_metrics[i], r.kernel_metrics)
+    assert batch.summary(i) == r.summary()      # summary.json's content, as `reproduce` reads it
 
 
 @pytest.mark.parametrize("name", ["paper-asmc-noise", "paper-fl", "paper-smc-noise"])

@@ -440,6 +440,14 @@ def test_the_study_shared_out_to_workers_is_the_study_run_one_by_one(monkeypatch
     for name, r in one.results.items():
         for field in ("t", "x", "u", "internals", "measurement", "kernel_metrics"):
             np.testing.assert_array_equal(getattr(two.results[name], field), getattr(r, field))
+    # The rate study's groups fly as batches in lanes: its row is the one of the runs' own
+    # `simulate` summaries.
+    over = {"sim.control_rate_hz": 100.0}
+    sc = quadctl.load_scenario(reproduce_module.RATE_STUDY_BASE, {**short, **over})
+    want = reproduce_module._mean_summary(
+        "100 Hz", sc, 2, {"rate_hz": 100.0, "command": one.rate_study[1]["command"]},
+        [quadctl.simulate(sc, seed=s).summary() for s in range(2)])
+    assert json.dumps(one.rate_study[1]) == json.dumps(want)
 
 
 def test_a_second_report_copies_the_figures_that_did_not_change(tmp_path, cached_study,

@@ -23,6 +23,7 @@ from quadctl.analysis.claims import required_scenarios
 from quadctl.analysis.metrics import series_metrics
 from quadctl.experiments.loader import load_scenario
 from quadctl.plotting.render import fork_map
+from quadctl.sim.batch import run_batch
 from quadctl.sim.engine import simulate
 
 # Scenarios shown in the report beyond those the claims need.
@@ -130,8 +131,14 @@ def _run_study(n_seeds, progress, *, league, workers, meanwhile) -> Study:
         sc = load_scenario(FILTER_STUDY_BASE, over)
         groups.append((f"filter study at 100 Hz: tau_v = {tau}", sc, _seeds(sc, n_seeds),
                        ("filter", tau, over)))
-    runs = [(sc, s, isinstance(what, str), isinstance(what, str) and s == seeds[0])
-            for _, sc, seeds, what in groups for s in seeds]
+    # The claims' runs one by one (each needs its record, for `run_summary`); the rate and
+    # filter studies, which read only the summaries, a batch per group (in lanes).
+    runs = []
+    for _, sc, seeds, what in groups:
+        if isinstance(what, str):
+            runs += [(sc, s, True, s == seeds[0]) for s in seeds]
+        else:
+            runs.append((_BATCH, sc, tuple(seeds)))
     # The league (batches of its own) first, so that it runs beside the study's runs.
     done_runs = fork_map(_run, ([(_LEAGUE, n_seeds)] if league else []) + runs, workers,
                          meanwhile=meanwhile)
@@ -140,21 +147,21 @@ def _run_study(n_seeds, progress, *, league, workers, meanwhile) -> Study:
     for done, (text, sc, seeds, what) in enumerate(groups):
         if progress:
             progress(done, total, text)
-        rows = [next(done_runs) for _ in seeds]
         if isinstance(what, str):
+            rows = [next(done_runs) for _ in seeds]
             study.summaries[what] = [summary for summary, _ in rows]
             study.results[what] = rows[0][1]
         elif what[0] == "rate":
             _, hz, over = what
             study.rate_study.append(_mean_summary(f"{hz:g} Hz", sc, n_seeds, {
                 "rate_hz": hz, "command": rerun_command(RATE_STUDY_BASE, over)},
-                [summary for summary, _ in rows]))
+                next(done_runs)))
         else:
             _, tau, over = what
             label = "raw difference" if tau == "raw" else f"tau_v = {tau:g} s"
             study.filter_study.append(_mean_summary(label, sc, n_seeds, {
                 "tau_v": str(tau), "command": rerun_command(FILTER_STUDY_BASE, over)},
-                [summary for summary, _ in rows]))
+                next(done_runs)))
     for _ in done_runs:         # none left: this ends the workers
         pass
     done = total
@@ -168,6 +175,7 @@ def _run_study(n_seeds, progress, *, league, workers, meanwhile) -> Study:
 
 
 _LEAGUE = "league"
+_BATCH = "batch"
 
 
 # The kinds whose loops the study's own runs compile (smc shares asmc's loop).
@@ -199,11 +207,17 @@ def _run_league(n_seeds: int, controllers=None, **plan):
 
 
 def _run(item):
-    """One run of the study: its `run_summary` (the claims' runs) or `Result.summary()` (the
-    rate and filter studies), and its Result if it is kept for the figures; or the league
-    (`quadctl compare` of the paper's controllers and the baselines, as many seeds)."""
+    """One run of the study: its `run_summary` and its Result if it is kept for the figures
+    (the claims' runs); or the `summary` of each run of a batch (a group of the rate and
+    filter studies: `BatchResult.summary`, the same as `Result.summary()` of each run); or the
+    league (`quadctl compare` of the paper's controllers and the baselines, as many seeds)."""
     if isinstance(item, tuple) and item[0] == _LEAGUE:
         return _run_league(item[1])
+    if isinstance(item, tuple) and item[0] == _BATCH:
+        # In this worker's thread: the other worker has the other core.
+        _, sc, seeds = item
+        batch = run_batch(sc, seeds, parallel=False)
+        return [batch.summary(i) for i in range(len(batch))]
     sc, seed, series, keep = item
     r = simulate(sc, seed=seed)
     return (run_summary(r) if series else r.summary()), (r if keep else None)

@@ -93,6 +93,14 @@ class BatchResult:
         return summary_metrics(self.kernel_metrics[i], ctrl, self.final_x[i], self.final_u[i],
                                self.final_int[i, :m])
 
+    def summary(self, i: int) -> dict:
+        """Run i's summary.json content: what `Result.summary()` of the same run gives."""
+        from quadctl.sim.result import summary_dict
+
+        sc = self.scenarios[i]
+        return summary_dict(sc.name, sc.controller.name, int(self.seeds[i]), self.status(i),
+                            self.reason(i), self.t_end(i), self.metrics(i))
+
 
 class BatchCancelled(Exception):
     """Raised by `run_batch` when its `stop` event was set before every run had started."""

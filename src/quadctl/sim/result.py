@@ -204,16 +204,8 @@ class Result:
     def summary(self, overrides: dict | None = None) -> dict:
         """The content of summary.json; `overrides` (dotted key to value, as given to
         `load_scenario` or ``--set``) are recorded under "overrides" as TOML literals."""
-        out = {
-            "scenario": self.scenario.name,
-            "controller": self.controller,
-            "seed": self.seed,
-            "status": self.status,
-            "reason": self.reason,
-            "t_end": self.t_end,
-            "metrics": {k: (None if math.isnan(v) else v) for k, v in self.metrics.items()},
-            "quadctl_version": _version(),
-        }
+        out = summary_dict(self.scenario.name, self.controller, self.seed, self.status,
+                           self.reason, self.t_end, self.metrics)
         if overrides is not None:
             from quadctl.experiments.vary import toml_literal
 
@@ -265,6 +257,21 @@ def _atomic(path: Path, write) -> None:
     with open(tmp, "wb") as f:
         write(f)
     tmp.replace(path)
+
+
+def summary_dict(scenario: str, controller: str, seed: int, status: str, reason: str,
+                 t_end: float, metrics: dict) -> dict:
+    """summary.json's content without overrides (`Result.summary`, `BatchResult.summary`)."""
+    return {
+        "scenario": scenario,
+        "controller": controller,
+        "seed": seed,
+        "status": status,
+        "reason": reason,
+        "t_end": t_end,
+        "metrics": {k: (None if math.isnan(v) else v) for k, v in metrics.items()},
+        "quadctl_version": _version(),
+    }
 
 
 def _version() -> str:

@@ -140,3 +140,19 @@ def test_a_loop_of_clip_is_vectorised():
     asm = next(iter(loop.inspect_asm().values()))
     assert "mulpd" in asm
     assert np.array_equal(out, np.clip(xs * 1.5, -1.0, 1.0))
+
+
+def test_sincos2_is_sincos_of_each_angle_and_nan_beyond_the_range_in_lanes():
+    """The pair FL's and the geometric law's steps take: (sin a, cos a, sin b, cos b), the bits
+    of `sincos` of each; the lane form NaN where an angle is beyond SINCOS_MAX."""
+    from quadctl._vecmath import sincos2, sincos2_lanes
+
+    rng = np.random.default_rng(5)
+    for a, b in zip(rng.uniform(-4, 4, 200), rng.uniform(-4, 4, 200)):
+        want = (*sincos(a), *sincos(b))
+        assert np.array(sincos2(a, b)).tobytes() == np.array(want).tobytes()
+        assert np.array(sincos2_lanes(a, b)).tobytes() == np.array(want).tobytes()
+    big = 2.0 * SINCOS_MAX
+    lanes = sincos2_lanes(0.3, big)
+    assert lanes[:2] == sincos(0.3) and all(np.isnan(lanes[2:]))
+    assert sincos2(0.3, big)[2:] == (math.sin(big), math.cos(big))

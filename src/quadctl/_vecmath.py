@@ -86,6 +86,25 @@ def sincos_lanes(x):
 
 
 @hot
+def sincos2(a, b):
+    """(sin a, cos a, sin b, cos b) by `sincos`: the sines and cosines of a measured roll and
+    pitch, as FL's and the geometric law's steps (and the PID cascade's Euler kinematics) take
+    them, in the formula their lane steps vectorise (`sincos2_lanes`)."""
+    sa, ca = sincos(a)
+    sb, cb = sincos(b)
+    return sa, ca, sb, cb
+
+
+@hot
+def sincos2_lanes(a, b):
+    """`sincos2` without a branch, for loops over lanes: NaN beyond SINCOS_MAX
+    (`sincos_lanes`), where the lane then takes the scalar step."""
+    sa, ca = sincos_lanes(a)
+    sb, cb = sincos_lanes(b)
+    return sa, ca, sb, cb
+
+
+@hot
 def vmax(a, b):
     """max(a, b) as numba's builtin computes it (b if b > a else a; a NaN `a` stays NaN), as one
     select: the builtin is a call, which keeps a loop over lanes from vectorising (measured:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from quadctl._jit import fixed_tuple, flat, hot, lane12
 from quadctl._jit import lane as at
-from quadctl._vecmath import sincos, sincos_lanes, vmax
+from quadctl._vecmath import sincos2, sincos2_lanes, vmax
 from quadctl.reference.smoothstep import N_REF
 
 # Controller parameter vector.
@@ -44,25 +44,6 @@ FL_S_U1 = 0
 FL_S_DU1 = 1
 N_FL_STATE = 2
 FL_INTERNALS = ("u1_dot", "u1_ddot", "v1", "v2", "v3", "ex_ddot", "ex_dddot")
-
-
-@hot
-def fl_trig(phi, theta):
-    """(cos phi, sin phi, cos theta, sin theta): the sines and cosines of the measured angles
-    in (14)-(24), by `quadctl._vecmath.sincos` (within 2 ulp of libm; libm itself beyond
-    SINCOS_MAX), the formula the lane step vectorises (0.7.0; libm's before)."""
-    sph, cph = sincos(phi)
-    sth, cth = sincos(theta)
-    return cph, sph, cth, sth
-
-
-@hot
-def fl_trig_lanes(phi, theta):
-    """`fl_trig` without a branch, for loops over lanes: NaN beyond SINCOS_MAX
-    (`quadctl._vecmath.sincos_lanes`), where the lane then takes the scalar step."""
-    sph, cph = sincos_lanes(phi)
-    sth, cth = sincos_lanes(theta)
-    return cph, sph, cth, sth
 
 
 @hot
@@ -112,7 +93,7 @@ def _store(a, v):
 @hot
 def fl_terms(phi, theta, dphi, dtheta, u1, du1, l, D, b):
     """D (flat, row-major) and drift b of [x^(4), y^(4), z^(4)]: the corrected (23)."""
-    cph, sph, cth, sth = fl_trig(phi, theta)
+    sph, cph, sth, cth = sincos2(phi, theta)
     _store(D, _fl_D(cph, sph, cth, sth, u1, l))
     _store(b, _fl_b(cph, sph, cth, sth, dphi, dtheta, u1, du1))
 
@@ -124,7 +105,7 @@ def fl_terms_literal(phi, theta, dphi, dtheta, u1, du1, D, b):
     (23) also prints u1 where u1' belongs in its drift vector; the law (24), which is what a
     reader implements, has u1' there, so this follows (24).
     """
-    cph, sph, cth, sth = fl_trig(phi, theta)
+    sph, cph, sth, cth = sincos2(phi, theta)
     _store(D, _fl_D_literal(cph, sph, cth, sth, u1))
     _store(b, _fl_b_literal(cph, sph, cth, sth, dphi, dtheta, u1, du1))
 
@@ -171,7 +152,7 @@ def _model_derivatives(cph, sph, cth, sth, dphi, dtheta, u1, du1, g, literal):
 @hot
 def model_derivatives(phi, theta, dphi, dtheta, u1, du1, g, literal, acc, jerk):
     """p'' from (14)-(16) and p^(3) from (20)-(22), from the model (not by differentiation)."""
-    cph, sph, cth, sth = fl_trig(phi, theta)
+    sph, cph, sth, cth = sincos2(phi, theta)
     a, j = _model_derivatives(cph, sph, cth, sth, dphi, dtheta, u1, du1, g, literal)
     _store(acc, a)
     _store(jerk, j)
@@ -181,7 +162,8 @@ def model_derivatives(phi, theta, dphi, dtheta, u1, du1, g, literal, acc, jerk):
 def fl_law(cp, cs, y, r, trig):
     """One control step of the FL law (section 3) on values: `cs` the dynamic extension
     (u1, u1'), `y` the measurement's first 12 and `r` the reference (N_R) as tuples, `trig` =
-    `fl_trig` of the measured phi, theta. Returns (u, internals, next state) as tuples.
+    `quadctl._vecmath.sincos2` of the measured phi, theta (sin phi, cos phi, sin theta,
+    cos theta). Returns (u, internals, next state) as tuples.
 
     [u1'', u2, u3] = D^-1 (v - b) with the errata-corrected D, b of (23) (or the printed
     (22)-(24) if `literal`), v = p_d^(4) - k1 e^(3) - k2 e'' - k3 e' - k4 e with e'', e^(3) from
@@ -194,7 +176,7 @@ def fl_law(cp, cs, y, r, trig):
     literal = cp[FL_LITERAL] != 0.0
     u1 = cs[FL_S_U1]
     du1 = cs[FL_S_DU1]
-    cph, sph, cth, sth = trig
+    sph, cph, sth, cth = trig
     dphi = y[9]
     dtheta = y[10]
     acc, jerk = _model_derivatives(cph, sph, cth, sth, dphi, dtheta, u1, du1, cp[FL_G],
@@ -235,11 +217,12 @@ def fl_step(cp, cs, t, y, r, u, internals, work):
 
     Writes the input u = [u1, u2, u3, u4] to hold over the next control period and advances the
     dynamic extension (u1, du1) in `cs` exactly over that period: `fl_law` on the arrays of one
-    vehicle, with `fl_trig`'s sines and cosines of the measured angles. `work` is unused.
+    vehicle, with `quadctl._vecmath.sincos2`'s sines and cosines of the measured angles.
+    `work` is unused.
     """
     yt = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11])
     rt = fixed_tuple(r, N_REF)
-    uu, it, st = fl_law(cp, (cs[0], cs[1]), yt, rt, fl_trig(y[3], y[4]))
+    uu, it, st = fl_law(cp, (cs[0], cs[1]), yt, rt, sincos2(y[3], y[4]))
     _store(u, uu)
     _store(internals, it)
     _store(cs, st)
@@ -251,11 +234,11 @@ def fl_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     CS, Y, U, INT, W is lane l's.
 
     One loop over the lanes, `fl_law` with the branch-free sines and cosines
-    (`fl_trig_lanes`), which LLVM vectorises. Every lane gets `fl_step`'s bits; a lane whose
-    measured phi or theta is beyond SINCOS_MAX comes out NaN and takes the engine's scalar
-    fall-back, `fl_step` itself (so does a lane that diverges, which gives the same non-finite u
-    as `fl_step`). Until 0.6 the sines and cosines were libm's, 4 calls per lane in a loop of
-    their own that LLVM could not vectorise."""
+    (`quadctl._vecmath.sincos2_lanes`), which LLVM vectorises. Every lane gets `fl_step`'s
+    bits; a lane whose measured phi or theta is beyond SINCOS_MAX comes out NaN and takes the
+    engine's scalar fall-back, `fl_step` itself (so does a lane that diverges, which gives the
+    same non-finite u as `fl_step`). Until 0.6 the sines and cosines were libm's, 4 calls per
+    lane in a loop of their own that LLVM could not vectorise."""
     rt = fixed_tuple(r, N_REF)
     ys = flat(Y)
     ss = flat(CS)
@@ -263,7 +246,7 @@ def fl_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     it = flat(INT)
     for i in range(n):
         yt = lane12(ys, i)
-        trig = fl_trig_lanes(yt[3], yt[4])
+        trig = sincos2_lanes(yt[3], yt[4])
         uu, iv, st = fl_law(cp, (ss[at(0, i)], ss[at(1, i)]), yt, rt, trig)
         us[at(0, i)] = uu[0]
         us[at(1, i)] = uu[1]

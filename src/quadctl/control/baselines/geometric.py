@@ -48,7 +48,7 @@ from pydantic import Field
 
 from quadctl._jit import fixed_tuple, flat
 from quadctl._jit import lane as at
-from quadctl._vecmath import clip, sincos, sincos_lanes
+from quadctl._vecmath import clip, sincos2, sincos2_lanes
 from quadctl.reference.smoothstep import N_REF
 from quadctl.control.interface import (
     R_ACC, R_DPSI, R_JERK, R_POS, R_PSI, R_VEL, Y_EULER, Y_EULER_RATES, Y_OMEGA, Y_POS, Y_R,
@@ -72,25 +72,6 @@ GE_U1MAX = 12
 N_GE_PARAMS = 13
 GE_INTERNALS = ("e_R_x", "e_R_y", "e_R_z", "e_Omega_x", "e_Omega_y", "e_Omega_z", "Psi_R",
                 "Omega_d_x", "Omega_d_y", "Omega_d_z")
-
-
-@compiled
-def euler_trig(phi, theta):
-    """(sin phi, cos phi, sin theta, cos theta) by `quadctl._vecmath.sincos` (within 2 ulp of
-    libm; libm itself beyond SINCOS_MAX), the formula the lane step vectorises (0.7.0; libm's
-    before)."""
-    sph, cph = sincos(phi)
-    sth, cth = sincos(theta)
-    return sph, cph, sth, cth
-
-
-@compiled
-def euler_trig_lanes(phi, theta):
-    """`euler_trig` without a branch, for loops over lanes: NaN beyond SINCOS_MAX
-    (`quadctl._vecmath.sincos_lanes`), where the lane then takes the scalar step."""
-    sph, cph = sincos_lanes(phi)
-    sth, cth = sincos_lanes(theta)
-    return sph, cph, sth, cth
 
 
 @compiled
@@ -121,8 +102,8 @@ def euler_accelerations(phi, theta, dphi, dtheta, dpsi, ap, aq, ar):
 
     the body rates of `quadctl.sensors.estimation.complete_measurement`. Singular at
     cos theta = 0 (the engine stops a run at |theta| = 90 deg). The sines and cosines are
-    `euler_trig`'s."""
-    sph, cph, sth, cth = euler_trig(phi, theta)
+    `quadctl._vecmath.sincos2`'s."""
+    sph, cph, sth, cth = sincos2(phi, theta)
     return euler_accelerations_trig(sph, cph, sth, cth, dphi, dtheta, dpsi, ap, aq, ar)
 
 
@@ -243,8 +224,8 @@ def geometric_law(cp, y, r, cps, sps):
 @compiled
 def geometric_u_law(cp, y, r, cps, sps, trig):
     """The geometric law with its moment mapped to the paper's inputs u1..u4 (module
-    docstring), on values as `geometric_law`; `trig` = `euler_trig` of the measured phi and
-    theta. Returns (u, internals) as tuples."""
+    docstring), on values as `geometric_law`; `trig` = `quadctl._vecmath.sincos2` of the
+    measured phi and theta. Returns (u, internals) as tuples."""
     (f, nx, ny, nz, cx, cy, cz), internals = geometric_law(cp, y, r, cps, sps)
     # Omega' = J^-1 (M - Omega x J Omega)
     #        = J^-1 (-k_R e_R - k_Omega e_Omega) - Omega x (E^T Omega_d)
@@ -328,7 +309,7 @@ def geometric_step(cp, cs, t, y, r, u, internals, work):
     on the arrays of one vehicle (read where the law uses them), with libm's sines and
     cosines. Stateless."""
     uu, it = geometric_u_law(cp, y, r, math.cos(r[R_PSI]), math.sin(r[R_PSI]),
-                             euler_trig(y[Y_EULER], y[Y_EULER + 1]))
+                             sincos2(y[Y_EULER], y[Y_EULER + 1]))
     _store(u, uu)
     _store(internals, it)
 
@@ -338,7 +319,7 @@ def geometric_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     """`geometric_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`): column
     l of Y, U, INT, W is lane l's. cos psi_d, sin psi_d are taken once (the lanes share the
     reference); then one loop over the lanes, `geometric_u_law` with the branch-free sines and
-    cosines of each lane's measured phi and theta (`euler_trig_lanes`), which LLVM vectorises.
+    cosines of each lane's measured phi and theta (`sincos2_lanes`), which LLVM vectorises.
     Every lane gets `geometric_step`'s bits; a lane beyond SINCOS_MAX comes out NaN and takes
     the engine's scalar fall-back, `geometric_step` itself. Until 0.6 the sines and cosines
     were libm's, in a loop of their own that LLVM could not vectorise."""
@@ -349,7 +330,7 @@ def geometric_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     us = flat(U)
     it = flat(INT)
     for i in range(n):
-        trig = euler_trig_lanes(ys[at(Y_EULER, i)], ys[at(Y_EULER + 1, i)])
+        trig = sincos2_lanes(ys[at(Y_EULER, i)], ys[at(Y_EULER + 1, i)])
         uu, iv = geometric_u_law(cp, _y_lane(ys, i), rt, cps, sps, trig)
         _put_lane(us, it, i, uu, iv)
 

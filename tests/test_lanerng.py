@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -379,12 +380,29 @@ def test_compiled_equals_the_same_code_uncompiled():
     assert tails >= 1 and wedges >= 50, (tails, wedges)
 
 
+def _llvm_vectorises_a_table_lookup():
+    """Whether LLVM, tuned for this CPU, vectorises a plain loop of table lookups (with
+    gathers). Its cost models for CPUs whose gathers are slow (AMD Zen 1-3, Intel Haswell and
+    Broadwell) keep such a loop scalar, and with it the ziggurat's."""
+    @njit(error_model=ERROR_MODEL)
+    def lookups(table, idx, out, n):
+        for i in range(n):
+            out[i] = table[idx[i] & 255] * 2.0
+
+    lookups(np.zeros(256), np.zeros(LANES, dtype=np.uint64), np.zeros(LANES), LANES)
+    return re.search(r"\bvp?gather", lookups.inspect_asm(lookups.signatures[0])) is not None
+
+
 @pytest.mark.skipif(numba.config.DISABLE_JIT, reason="pure Python: nothing is compiled")
 @pytest.mark.skipif("+avx2" not in llvm.get_host_cpu_features().flatten().split(","),
                     reason="SIMD gathers need AVX2")
 def test_the_lane_loop_is_vectorised():
     """The common case compiles to SIMD code: packed 32 x 32 -> 64-bit multiplies for the LCG
-    and gathers for the ziggurat tables (a scalar loop has neither)."""
+    and gathers for the ziggurat tables (a scalar loop has neither), wherever LLVM vectorises
+    table lookups at all on this CPU (the word-to-double conversion and the acceptance test
+    are vector operations of AVX2 since 0.7.2: `_u52_to_double`, `KI_SIGNED`)."""
+    if not _llvm_vectorises_a_table_lookup():
+        pytest.skip("LLVM keeps table lookups scalar on this CPU (slow gathers)")
     @njit(error_model=ERROR_MODEL)          # not cached: numba inspects only fresh code
     def one_draw(P, active, out):
         normals_lanes(P, active, out, LANES)

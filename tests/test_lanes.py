@@ -6,15 +6,19 @@ from __future__ import annotations
 import json
 import math
 import os
+import platform
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
+from numba import njit
 
 import quadctl
-from quadctl._jit import LANES
+from quadctl._jit import ERROR_MODEL, LANES
 from quadctl._vecmath import SINCOS_MAX
 from quadctl.plant.euler import euler_advance_lanes, rk4_step
 from quadctl.plant.model import SHIFT_MAX
@@ -156,6 +160,29 @@ def test_the_plant_lane_loop_is_rk4_step_or_nan():
         else:
             assert np.array_equal(XN[:, lane], want), lane
     assert (XN[:, n:] == -1.0).all()
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"),
+                    reason="reads x86 assembly")
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="pure Python: nothing is compiled")
+def test_the_plant_lane_loop_is_vector_code():
+    """`euler_advance_lanes` compiles to packed arithmetic: about as many packed multiplies
+    (the vector body) as scalar ones (the remainder). Until 0.7.2 it stayed scalar on CPUs
+    without AVX-512 (AMD Zen 1 here: 0 packed against 294 scalar), where LLVM's cost model
+    refused it: numba's `math.floor` is an int64, and AVX2 has no vector conversion from
+    double to int64, and the ground effect's switch, read from the parameter array inside the
+    loop, stayed a branch."""
+    @njit(error_model=ERROR_MODEL)              # not cached: numba inspects only fresh code
+    def advance(X, XN, CMD, W, p, n):
+        euler_advance_lanes(0.0, X, XN, CMD, W, p, 1e-3, n)
+
+    sc = quadctl.load_scenario("paper-asmc")
+    X = np.zeros((12, LANES))
+    advance(X, np.zeros_like(X), np.zeros((4, LANES)), np.zeros((3, LANES)),
+            sc.plant.to_array(sc.model), LANES)
+    asm = advance.inspect_asm(advance.signatures[0])
+    packed, scalar = len(re.findall(r"mulpd", asm)), len(re.findall(r"mulsd", asm))
+    assert scalar > 0 and packed >= 0.5 * scalar, (packed, scalar)
 
 
 def test_tasks_group_runs_of_one_scenario():

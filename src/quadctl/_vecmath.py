@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from quadctl._jit import hot
 
 # Largest |x| the reduction is used for (q < 2^17 here, far inside its exact range 2^20);
@@ -54,15 +56,20 @@ _C16 = 1.0 / 20922789888000.0
 
 @hot
 def _sincos_reduced(x):
-    """(sin x, cos x) by the reduction and series above, without a range check."""
-    q = math.floor(x * _TWO_OVER_PI + 0.5)
+    """(sin x, cos x) by the reduction and series above, without a range check.
+
+    The floors are numpy's, floats: numba's `math.floor` returns an int64 (Python's int), and
+    AVX2 has no vector conversion between double and int64 (AVX-512DQ has), so with it LLVM's
+    cost model kept every lane loop that calls this scalar on CPUs without AVX-512 (0.7.2;
+    the same values: q is an integer far below 2^53)."""
+    q = np.floor(x * _TWO_OVER_PI + 0.5)
     r = ((x - q * _P1) - q * _P2) - q * _P3
     r2 = r * r
     s = r + r * r2 * (_S3 + r2 * (_S5 + r2 * (_S7 + r2 * (_S9 + r2 * (_S11 + r2 * (
         _S13 + r2 * _S15))))))
     c = 1.0 + r2 * (_C2 + r2 * (_C4 + r2 * (_C6 + r2 * (_C8 + r2 * (_C10 + r2 * (
         _C12 + r2 * (_C14 + r2 * _C16)))))))
-    n = q - 4.0 * math.floor(0.25 * q)       # the quadrant, 0..3
+    n = q - 4.0 * np.floor(0.25 * q)         # the quadrant, 0..3
     sin_x = s if n == 0.0 else (c if n == 1.0 else (-s if n == 2.0 else -c))
     cos_x = c if n == 0.0 else (-s if n == 1.0 else (-c if n == 2.0 else s))
     return sin_x, cos_x

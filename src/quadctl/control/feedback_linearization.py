@@ -238,7 +238,9 @@ def fl_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     bits; a lane whose measured phi or theta is beyond SINCOS_MAX comes out NaN and takes the
     engine's scalar fall-back, `fl_step` itself (so does a lane that diverges, which gives the
     same non-finite u as `fl_step`). Until 0.6 the sines and cosines were libm's, 4 calls per
-    lane in a loop of their own that LLVM could not vectorise."""
+    lane in a loop of their own that LLVM could not vectorise. The parameters are read from a
+    tuple, as in `smc_step_lanes` (a clip between two of them is a gather otherwise)."""
+    pt = fixed_tuple(cp, N_FL_PARAMS)
     rt = fixed_tuple(r, N_REF)
     ys = flat(Y)
     ss = flat(CS)
@@ -247,7 +249,7 @@ def fl_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     for i in range(n):
         yt = lane12(ys, i)
         trig = sincos2_lanes(yt[3], yt[4])
-        uu, iv, st = fl_law(cp, (ss[at(0, i)], ss[at(1, i)]), yt, rt, trig)
+        uu, iv, st = fl_law(pt, (ss[at(0, i)], ss[at(1, i)]), yt, rt, trig)
         us[at(0, i)] = uu[0]
         us[at(1, i)] = uu[1]
         us[at(2, i)] = uu[2]

@@ -259,7 +259,13 @@ def smc_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
     """`smc_step` for lanes 0..n-1 of a lane group (`quadctl.control.interface`): column l of
     CS, Y, U, INT is lane l's; one loop over the lanes that LLVM vectorises. A lane whose
     measured roll or pitch is beyond `quadctl._vecmath.SINCOS_MAX` gets a NaN u1 (the engine
-    then takes that lane's step with `smc_step`)."""
+    then takes that lane's step with `smc_step`).
+
+    The law reads its parameters from a tuple (`fixed_tuple`), not from the array: a clip
+    between two parameters (u1's) is otherwise a load from a select of two addresses, a gather
+    in the vector loop, and LLVM's cost model then keeps the whole loop scalar on CPUs without
+    fast gathers (AMD Zen, Intel Haswell; 0.7.2). The same values, the same bits."""
+    pt = fixed_tuple(cp, N_SM_PARAMS)
     rt = fixed_tuple(r, N_REF)
     ys = flat(Y)
     ss = flat(CS)
@@ -270,7 +276,7 @@ def smc_step_lanes(cp, CS, t, Y, r, U, INT, W, n):
         st = (ss[at(0, i)], ss[at(1, i)], ss[at(2, i)], ss[at(3, i)],
               ss[at(4, i)], ss[at(5, i)], ss[at(6, i)])
         c = sincos_lanes(yt[3])[1] * sincos_lanes(yt[4])[1]
-        uu, iv, st = smc_law(cp, st, yt, rt, c)
+        uu, iv, st = smc_law(pt, st, yt, rt, c)
         us[at(0, i)] = uu[0]
         us[at(1, i)] = uu[1]
         us[at(2, i)] = uu[2]

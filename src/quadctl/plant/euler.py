@@ -10,7 +10,7 @@ controller's model (eq. (4) and eqs. (8)-(10)) and then takes the same chain.
 
 from __future__ import annotations
 
-from quadctl._jit import flat, hot, lane12
+from quadctl._jit import fixed_tuple, flat, hot, lane12
 from quadctl._jit import lane as at
 from quadctl.plant.interface import register_plant
 from quadctl.plant.model import (
@@ -18,8 +18,8 @@ from quadctl.plant.model import (
     shifted_trig, shifted_trig_lanes,
 )
 from quadctl.plant.params import (
-    PP_A, PP_ALLOC, PP_FMAX, PP_FMIN, PP_GE, PP_MIX, PP_MODEL, PP_S1, PP_S2, PP_S3, PP_S4, PP_Z0,
-    PP_ZCG, PlantParams,
+    N_PLANT_PARAMS, PP_A, PP_ALLOC, PP_FMAX, PP_FMIN, PP_GE, PP_MIX, PP_MODEL, PP_S1, PP_S2, PP_S3,
+    PP_S4, PP_Z0, PP_ZCG, PlantParams,
 )
 
 
@@ -105,8 +105,14 @@ def euler_config(x, p):
 def rotor_forces_check(u, p):
     """(max |F_i|, whether a limit clips one) of the forces F = MIX u (eq. (4)) clipped to the
     rotors' range [p[PP_FMIN], p[PP_FMAX]]: a select per rotor, no branch (for the lane loop)."""
-    lo = p[PP_FMIN]
-    hi = p[PP_FMAX]
+    return _forces_check(u, p, p[PP_FMIN], p[PP_FMAX])
+
+
+@hot
+def _forces_check(u, p, lo, hi):
+    """`rotor_forces_check` with the range [lo, hi] given: the lane loop reads it before the
+    loop, so that the clip selects values, not two addresses to load from (a gather, which
+    kept the loop scalar on CPUs without fast gathers; 0.7.2)."""
     f_max = 0.0
     saturated = False
     for i in range(4):
@@ -139,9 +145,11 @@ def euler_actuate_lanes(U, CMD, p, FM, SAT, active, n):
     CMD = U. FM[l], SAT[l] (1.0 / 0.0) receive lane l's results."""
     us = flat(U)
     cs = flat(CMD)
+    lo = p[PP_FMIN]
+    hi = p[PP_FMAX]
     for i in range(n):
-        f_max, saturated = rotor_forces_check(
-            (us[at(0, i)], us[at(1, i)], us[at(2, i)], us[at(3, i)]), p)
+        f_max, saturated = _forces_check(
+            (us[at(0, i)], us[at(1, i)], us[at(2, i)], us[at(3, i)]), p, lo, hi)
         FM[i] = f_max
         SAT[i] = 1.0 if saturated else 0.0
     for i in range(n):
@@ -199,14 +207,18 @@ def euler_advance_lanes(t, X, XN, CMD, WIND, p, h, n):
     whose body, `rk4_step_lanes`, LLVM compiles to SIMD instructions. The arrays are read
     through flat views with the constant row length LANES (`quadctl._jit.lane`), so that LLVM
     sees unit strides and needs no overlap checks between the rows of one array
-    (docs/engine.md)."""
+    (docs/engine.md). The parameters are a tuple read before the loop (`fixed_tuple`): read
+    from the array inside it, they could change with the loop's stores (the arrays might
+    alias), so the ground effect's switch stayed a branch in the loop, and LLVM's cost model
+    kept the loop scalar on CPUs without AVX-512 (0.7.2). The same values, the same bits."""
     xs = flat(X)
     xn = flat(XN)
     cs = flat(CMD)
+    pt = fixed_tuple(p, N_PLANT_PARAMS)
     for i in range(n):
         x = lane12(xs, i)
         u = (cs[at(0, i)], cs[at(1, i)], cs[at(2, i)], cs[at(3, i)])
-        x = rk4_step_lanes(t, x, u, p, h)
+        x = rk4_step_lanes(t, x, u, pt, h)
         xn[at(0, i)] = x[0]
         xn[at(1, i)] = x[1]
         xn[at(2, i)] = x[2]

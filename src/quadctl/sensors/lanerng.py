@@ -86,6 +86,9 @@ _TWO_M53 = 1.0 / 9007199254740992.0          # 2^-53, numpy's next_double
 # and 1 / r. Checked against their construction from r (tests/test_lanerng.py).
 WI = np.ascontiguousarray(_zig.wi_double, dtype=np.float64)
 KI = np.ascontiguousarray(_zig.ki_double, dtype=np.uint64)
+# The bounds as int64 (all below 2^52): the acceptance test compares 52-bit words, and a
+# signed 64-bit compare is one AVX2 instruction where an unsigned one is three.
+KI_SIGNED = KI.astype(np.int64)
 FI = np.ascontiguousarray(_zig.fi_double, dtype=np.float64)
 ZIGGURAT_NOR_R = float(_zig.ziggurat_nor_r)
 ZIGGURAT_NOR_INV_R = float(_zig.ziggurat_nor_inv_r)
@@ -239,6 +242,30 @@ def _lowest_lane_ir(typingctx, mask):
 
 
 _lowest_lane = _lowest_lane_py if numba.config.DISABLE_JIT else _lowest_lane_ir
+
+
+def _u52_to_double_py(v):
+    return float(int(v))
+
+
+@intrinsic
+def _u52_to_double_ir(typingctx, v):
+    """The double of the integer 0 <= v < 2^52, exactly (the value uitofp gives): the bits of
+    2^52 + v as a double, minus 2^52. An integer or, a bit cast and a subtraction, which
+    vectorise on AVX2; a 64-bit integer to double conversion has no vector instruction before
+    AVX-512DQ, and with it LLVM kept the ziggurat's loop scalar on such CPUs (0.7.2)."""
+    if not isinstance(v, types.Integer):
+        return None
+
+    def codegen(context, builder, sig, args):
+        bits = builder.or_(args[0], ir.Constant(ir.IntType(64), 0x4330000000000000))
+        return builder.fsub(builder.bitcast(bits, ir.DoubleType()),
+                            ir.Constant(ir.DoubleType(), 4503599627370496.0))
+
+    return types.float64(v), codegen
+
+
+_u52_to_double = _u52_to_double_py if numba.config.DISABLE_JIT else _u52_to_double_ir
 
 
 # --- Compiled: PCG64 --------------------------------------------------------------------------
@@ -395,9 +422,9 @@ def _zig_first(r):
     idx = np.int64(r & _LOW8)
     sign = (r >> _U8) & _U1
     rabs = (r >> _U9) & _MANTISSA
-    x = rabs * WI[idx]
+    x = _u52_to_double(rabs) * WI[idx]
     x = -x if sign != _U0 else x
-    return x, rabs < KI[idx], idx, rabs
+    return x, np.int64(rabs) < KI_SIGNED[idx], idx, rabs
 
 
 @hot

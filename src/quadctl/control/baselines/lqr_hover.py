@@ -137,8 +137,10 @@ def _krow(cp, i, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11):
 
 @compiled
 def wrap_angle(a):
-    """a wrapped to [-pi, pi)."""
-    return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)
+    """a wrapped to [-pi, pi). The floor is numpy's, a float (numba's `math.floor` is an int64,
+    and without AVX-512 there is no vector conversion between the two: a lane loop with it
+    stays scalar; `quadctl._vecmath`)."""
+    return a - TWO_PI * np.floor((a + math.pi) / TWO_PI)
 
 
 @compiled

@@ -5,17 +5,19 @@ Wall-clock times on this shared machine swing by 2x from minute to minute; instr
 not. For each source tree (``--tree LABEL=SRC``, default: this checkout's ``src``) and scenario,
 a batch of one lane group (32 runs) is flown twice under valgrind's callgrind, with missions of
 1 s and 3 s, in fresh processes whose kernels come from the cache (warm it first: the batch is
-flown natively once). The difference of the two runs' counts, over the 64 000 vehicle-steps
-that separate them, is what one vehicle-step of the lane loop executes; setup, import and exit
-cancel. Each executed address in the compiled code is disassembled (``objdump``, from the
-process's own memory, dumped at its end) and classed:
+flown natively once). Each process's executed instructions in the compiled code are classed
+(each address disassembled with ``objdump`` from that process's own memory, dumped at its end),
+and the difference of the two processes' sums, over the 64 000 vehicle-steps that separate
+them, is what one vehicle-step of the lane loop executes; setup, import and exit cancel:
 
 - ``in_compiled_code``: instructions in numba's compiled code (the lane loop and what it calls);
 - ``fp_arith_packed`` / ``fp_arith_scalar``: floating-point add, sub, mul, div, sqrt, min, max
   (and FMAs), on vectors / on one double;
 - ``flops``: the double-precision operations those perform (a 256-bit ``vmulpd`` is 4, an FMA
   twice its width);
-- ``ymm_instructions``: instructions on 256-bit registers.
+- ``ymm_instructions``: instructions on 256-bit registers;
+- ``unmatched``: instructions executed in the dumped code at an address objdump's linear sweep
+  did not decode as an instruction start (it should be 0; if not, the classes undercount).
 
 The machine's ceiling for this work, as issue #14 defines it, is then dgemm's rate on the two
 cores (measured here, in this process) over the flops of one vehicle-step. Writes
@@ -113,6 +115,7 @@ def _disassemble(dump: Path, executed) -> dict:
     """address -> (mnemonic, operands) in the dumped code regions that hold an executed
     address."""
     executed = sorted(executed)
+    spans = []
     meta = json.loads(dump.with_name(dump.name + ".json").read_text())
     data = dump.read_bytes()
     out = {}
@@ -122,6 +125,7 @@ def _disassemble(dump: Path, executed) -> dict:
             i = np.searchsorted(executed, lo)
             if i == len(executed) or executed[i] >= hi:
                 continue
+            spans.append((lo, hi))
             region.write_bytes(data[off:off + hi - lo])
             text = subprocess.run(["objdump", "-D", "-b", "binary", "-mi386:x86-64",
                                    "--no-show-raw-insn", f"--adjust-vma={lo}", str(region)],
@@ -130,7 +134,7 @@ def _disassemble(dump: Path, executed) -> dict:
                 m = re.match(r"\s*([0-9a-f]+):\s+(\S+)\s*(.*)", line)
                 if m:
                     out[int(m.group(1), 16)] = (m.group(2), m.group(3))
-    return out
+    return out, spans
 
 
 def _flops(mnemonic: str, operands: str) -> tuple[str | None, int]:
@@ -163,25 +167,39 @@ def measure(src: str, scenario: str, work: Path, python: str) -> dict:
         if p.wait() != 0:
             raise SystemExit(f"instruction_mix: a callgrind run of {scenario} failed")
     (a_out, a_dump), (b_out, b_dump) = files
-    steps = (json.loads(b_dump.with_name(b_dump.name + ".json").read_text())["steps"]
-             - json.loads(a_dump.with_name(a_dump.name + ".json").read_text())["steps"])
-    a, b = _counts(a_out), _counts(b_out)
-    code = _disassemble(b_dump, set(a) | set(b))
+    steps = _steps(b_dump) - _steps(a_dump)
+    # Each process is classed with its own code: the compiled code need not sit at the same
+    # addresses in both.
+    a, b = _tally(a_out, a_dump), _tally(b_out, b_dump)
+    return {k: round((b[k] - a[k]) / steps, 1) for k in
+            ("in_compiled_code", "fp_arith_packed", "fp_arith_scalar", "flops",
+             "ymm_instructions", "unmatched")} | {"vehicle_steps": steps}
+
+
+def _steps(dump: Path) -> int:
+    return json.loads(dump.with_name(dump.name + ".json").read_text())["steps"]
+
+
+def _tally(out: Path, dump: Path) -> collections.Counter:
+    """The classes above, summed over one process's executed instructions in its compiled
+    code."""
+    counts = _counts(out)
+    code, spans = _disassemble(dump, counts)
     tally: collections.Counter = collections.Counter()
-    for addr in set(a) | set(b):
+    for addr, n in counts.items():
         if addr not in code:
+            # Executed inside a dumped region but not at an instruction objdump found there
+            # (its linear sweep out of step after data in the code): counted, to report.
+            tally["unmatched"] += n if any(lo <= addr < hi for lo, hi in spans) else 0
             continue
-        d = b.get(addr, 0) - a.get(addr, 0)
         mnemonic, operands = code[addr]
         kind, flops = _flops(mnemonic, operands)
-        tally["in_compiled_code"] += d
-        tally["ymm_instructions"] += d if "ymm" in operands else 0
+        tally["in_compiled_code"] += n
+        tally["ymm_instructions"] += n if "ymm" in operands else 0
         if kind:
-            tally[f"fp_arith_{kind}"] += d
-            tally["flops"] += d * flops
-    return {k: round(tally[k] / steps, 1) for k in
-            ("in_compiled_code", "fp_arith_packed", "fp_arith_scalar", "flops",
-             "ymm_instructions")} | {"vehicle_steps": steps}
+            tally[f"fp_arith_{kind}"] += n
+            tally["flops"] += n * flops
+    return tally
 
 
 def main():

@@ -214,6 +214,10 @@ def main():
         raise SystemExit("instruction_mix: needs valgrind and objdump (Debian: valgrind, "
                          "binutils)")
     trees = [t.split("=", 1) for t in (args.tree or [f"src={HERE.parent / 'src'}"])]
+    for t in trees:
+        if len(t) != 2 or not (Path(t[1]) / "quadctl").is_dir():
+            raise SystemExit(f"instruction_mix: --tree {'='.join(t)!r}: expected LABEL=SRC, "
+                             "SRC a folder holding the quadctl package")
     scenarios = args.scenario or ["paper-fl", "paper-asmc-noise"]
     dgemm = {"1": round(dgemm_gflops(1), 1), "2": round(dgemm_gflops(2), 1)}
     name, features = host_target()

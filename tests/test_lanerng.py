@@ -20,8 +20,8 @@ from scipy import stats
 
 from quadctl._jit import ERROR_MODEL, LANES, borrow
 from quadctl.sensors.lanerng import (
-    FI, KI, WI, ZIGGURAT_NOR_INV_R, ZIGGURAT_NOR_R, normal_scalar, normals_block, normals_lanes,
-    pcg_lanes, pcg_next64, pcg_next_double, pcg_restore, pcg_seeded,
+    FI, KI, KI_SIGNED, WI, ZIGGURAT_NOR_INV_R, ZIGGURAT_NOR_R, _u52_to_double, normal_scalar,
+    normals_block, normals_lanes, pcg_lanes, pcg_next64, pcg_next_double, pcg_restore, pcg_seeded,
 )
 
 SEEDS = [20260 + 7919 * lane for lane in range(LANES)]
@@ -378,6 +378,26 @@ def test_compiled_equals_the_same_code_uncompiled():
         tails += counts["tail"]
         wedges += counts["wedge_accept"] + counts["wedge_reject"]
     assert tails >= 1 and wedges >= 50, (tails, wedges)
+
+
+def test_the_52_bit_word_to_double_is_the_exact_conversion():
+    """`_u52_to_double` (2^52 + w from its bits, minus 2^52) is the exact double of every word
+    the ziggurat makes (0 <= w < 2^52): at both ends, around powers of two and on random words;
+    and the signed bounds are the unsigned ones (all below 2^52, so both compares agree)."""
+    @njit(error_model=ERROR_MODEL)
+    def convert(w, out):
+        for i in range(w.size):
+            out[i] = _u52_to_double(w[i])
+
+    rng = np.random.default_rng(7)
+    edges = [0, 1, 2, 3, 2 ** 52 - 1, 2 ** 52 - 2] + [2 ** k + d for k in range(1, 52)
+                                                      for d in (-1, 0, 1)]
+    w = np.concatenate([np.array(edges, dtype=np.uint64),
+                        rng.integers(0, 2 ** 52, 100_000, dtype=np.uint64)])
+    out = np.empty(w.size)
+    convert(w, out)
+    assert np.array_equal(out, np.array([float(int(v)) for v in w]))
+    assert int(KI.max()) < 2 ** 52 and np.array_equal(KI_SIGNED.astype(np.uint64), KI)
 
 
 def _llvm_vectorises_a_table_lookup():

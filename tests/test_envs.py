@@ -93,9 +93,21 @@ def test_the_controller_policy_of_a_kind_is_its_defaults(sc):
         qe.controller_policy("no-such-thing")
 
 
-def test_vector_env_is_n_single_envs_bit_for_bit_with_next_step_autoreset():
-    n, seeds = 5, [11, 12, 13, 14, 15]
-    opts = dict(scenario=NAME, overrides={"sim.duration": 0.15}, action="u")
+RIGID = {"plant.kind": "rigid-body", "plant.preset": "crazyflie", "plant.ground_effect": False,
+         "mission.start_attitude_deg": [0.0, 0.0, 0.0]}
+
+
+@pytest.mark.parametrize("plant", ["paper", "rigid-body"])
+def test_vector_env_is_n_single_envs_bit_for_bit_with_next_step_autoreset(plant):
+    """70 environments on two threads (two chunks of 35 rows: lane groups of 32 and 3, whose
+    rows reach different control steps after their resets) against 70 single environments;
+    environments 0 and 40 take violent actions (beyond the bounds: clipped) and diverge."""
+    n = 70
+    seeds = list(range(11, 11 + n))
+    over = {"sim.duration": 0.15}
+    if plant == "rigid-body":
+        over |= RIGID
+    opts = dict(scenario=NAME, overrides=over, action="u" if plant == "paper" else "rotor")
     vec = qe.QuadrotorVectorEnv(n, threads=2, **opts)
     assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
     singles = [qe.QuadrotorEnv(**opts) for _ in range(n)]
@@ -103,15 +115,22 @@ def test_vector_env_is_n_single_envs_bit_for_bit_with_next_step_autoreset():
     obs_s = np.stack([e.reset(seed=s)[0] for e, s in zip(singles, seeds)])
     assert np.array_equal(obs_v, obs_s)
     rng = np.random.default_rng(0)
-    high = vec.single_action_space.high
-    hover = np.array([9.81, 0.0, 0.0, 0.0])
+    low, high = vec.single_action_space.low, vec.single_action_space.high
+    if plant == "paper":
+        hover, spread = np.array([9.81, 0.0, 0.0, 0.0]), np.array([0.5, 2.0, 2.0, 0.5])
+    else:
+        v = singles[0].action_mode.vehicle
+        hover = 2.0 * (v.hover_forces - v.f_low) / (v.f_high - v.f_low) - 1.0
+        spread = np.full(4, 0.02)
     done = np.zeros(n, dtype=bool)
     ends = {"terminated": 0, "truncated": 0, "autoreset": 0}
     for _ in range(400):
-        # hover with small random moments (the mission ends: truncated), except environment
-        # 0, whose violent actions (beyond the bounds: clipped) make it diverge (terminated)
-        a = hover + rng.normal(0.0, [0.5, 2.0, 2.0, 0.5], (n, 4))
-        a[0] = high * rng.uniform(1.0, 1.2, 4)
+        # near hover (the mission ends: truncated), except environments 0 and 40, whose
+        # violent actions (two entries at the top bound, two at the bottom: for the rigid
+        # body, a roll or pitch moment at full thrust) make them diverge (terminated)
+        a = hover + rng.normal(0.0, spread, (n, 4))
+        for i, pattern in ((0, [1, 1, 0, 0]), (40, [1, 0, 1, 0])):
+            a[i] = np.where(pattern, high, low) * rng.uniform(1.0, 1.2, 4)
         o, r, te, tr, info = vec.step(a)
         for i, env in enumerate(singles):
             if done[i]:
@@ -126,6 +145,7 @@ def test_vector_env_is_n_single_envs_bit_for_bit_with_next_step_autoreset():
         ends["truncated"] += int(tr.sum())
         done = te | tr
     assert min(ends.values()) > 0, ends      # every path was taken
+    assert len(set(vec._core.I[:, K.I_K].tolist())) > 1     # rows at different steps
     vec.close()
 
 

@@ -13,6 +13,15 @@ composed from the very helpers the engine's loop is built from (inlined here as 
 the same inputs give the same trajectory bit for bit. `env_reset` is the loop's preamble
 (`metrics_init`, `wind_init`, the plant's initial state) and `observe(0)`.
 
+For a plant whose `env_lanes` is set (the rigid body), the plants of up to `ENV_GROUP` rows
+are advanced together, as the batch engine advances a lane group
+(`quadctl.sim.lanes.advance_period_lanes`: the plant's `advance_lanes`, SIMD code, and `advance`
+for a lane whose new state is not finite; the same bits as `advance`): `env_step` takes the
+running rows through the action and `apply` one by one until it has a group, then their plants
+over the period in lanes, then each row's `observe` and reward (0.7.3). Each row draws from its
+own generators, so the order of the rows' stages changes no number. The paper's plant goes row
+by row (a group of one): its RK4 is too light for a group to pay (`Plant.env_lanes`).
+
 All the loop state of N environments lives in arrays owned by the Python object: one float64
 row per environment in `S` (layout ``S_*``: the plant state, the paper's 12-state, measurement,
 reference, sensor state, input, command, noise sample, metrics, wind state, action state, reward
@@ -41,15 +50,16 @@ from numba.core import cgutils
 from numba.extending import intrinsic, overload
 from numba.np.random.generator_core import _bit_gen_type
 
-from quadctl._jit import ERROR_MODEL, borrow, hot
+from quadctl._jit import ERROR_MODEL, LANES, borrow, flat, hot
 from quadctl.control.interface import N_Y, R_ACC, R_DPSI, R_PSI, R_VEL, Y_EULER, Y_EULER_RATES
-from quadctl.plant.interface import plant_config, plant_state
+from quadctl.plant.interface import plant_config, plant_env_lanes, plant_state
 from quadctl.reference.smoothstep import N_REF
 from quadctl.sensors.estimation import N_MEAS, N_SENSOR_STATE
 from quadctl.sim.kernel import (
     M_T_END, N_METRICS, SP_DELAY, SP_NCTRL, SP_NSUB, SP_DT, SP_WIND, STATUS_COMPLETED, advance,
     apply, controller_step, delay_command, delay_init, draw_wind, metrics_init, observe,
 )
+from quadctl.sim.lanes import N_F, advance_period_lanes
 from quadctl.wind.models import N_WIND_STATE, wind_init
 
 # --- layout of a row of S (float64) ----------------------------------------------------------
@@ -122,6 +132,13 @@ EP_FHOVER = 36        # rotor forces at hover (4) [N]
 N_ENV_PARAMS = 40
 
 N_ACT_PARAMS = 32     # length of an action mode's parameter vector
+
+# Rows whose plants `env_step` advances together in lanes (at most LANES), for a plant whose
+# `env_lanes` is set. Smaller groups keep more of the rows in the L1 data cache between the
+# stages before and after the plant (~1.5 KB of each row), but LLVM's vector body takes 16
+# lanes at a time on AVX2, and a group of 8 ran in the loop's scalar remainder: 4335
+# instructions per paper-plant environment-step against 3422 for 32 (cachegrind, 0.7.3).
+ENV_GROUP = 32
 
 # --- layout of the record (one 2-D array, column blocks as Result's arrays) ------------------
 REC_X = 0
@@ -387,67 +404,131 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
     out_int = rec[:, REC_INT:REC_INT + 1]
     out_extra = rec[:, REC_EXTRA:]
     Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
+    dt = sim_p[SP_DT]
+    n_sub = int(sim_p[SP_NSUB])
     n_ctrl = int(sim_p[SP_NCTRL])
     n_delay = int(sim_p[SP_DELAY])
     psi_d = ep[EP_PSI_D]
+    # The plants of up to ENV_GROUP rows at a time, advanced together in lanes (structure of
+    # arrays, column g: the g-th row of the group), as the batch engine advances a lane group;
+    # one row at a time for a plant that does not gain from it (`plant_env_lanes`).
+    n_state = len(plant_state(plant_key, S[0, S_X:S_X + N_X_MAX])) if hi > lo else 0
+    lanes = plant_env_lanes(plant_key)
+    group = ENV_GROUP if lanes else 1
+    X = np.zeros((n_state, LANES))
+    XN = np.zeros((n_state, LANES))
+    CMD = np.zeros((4, LANES))
+    WIND = np.zeros((3, LANES))
+    F = np.zeros((N_F, LANES))
+    fs = flat(F)
+    going = np.ones(LANES, dtype=np.bool_)
+    rows = np.zeros(LANES, dtype=np.int64)
     ended = 0
-    for i in range(lo, hi):
-        if I[i, I_SKIP] != 0 or I[i, I_DONE] != 0:
-            continue
-        s = S[i]
-        k = I[i, I_K]
-        y = s[S_Y:S_Y + N_Y]
-        r = s[S_R:S_R + N_REF]
-        u = s[S_U:S_U + 4]
-        cmd = s[S_CMD:S_CMD + 4]
-        m = s[S_M:S_M + N_METRICS]
-        a = s[S_A:S_A + 4]
-        fx = s[S_FX:S_FX + 12]
-        fu = s[S_FU:S_FU + 4]
-        fi = s[S_FI:S_FI + 1]
-        for j in range(4):
-            a[j] = min(max(A[i, j], ep[EP_LOW + j]), ep[EP_HIGH + j])
-        # the controller's place in the loop: the action mode gives u
-        action_input(act_key, a, ap, y, r, s[S_AS:S_AS + N_ACT_STATE], Tc, u)
-        if n_delay != 0:
-            delay_command(k, u, s[S_DEL:S_DEL + 4 * N_DELAY_MAX], n_delay)
-        x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
-        wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
-        status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
-                       out_x, out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
-        if status != STATUS_COMPLETED:
-            _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
-            ended += 1
-            continue
-        I[i, I_ROWS] = k + 1
-        x = advance(plant_key, k, x, cmd, wind, plant_p, sim_p)
-        _store_state(x, s)
-        k += 1
-        I[i, I_K] = k
-        status = observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p,
-                         _rng_of(I, i, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE],
-                         s[S_E:S_E + 6], y, r, sim_p)
-        c = plant_config(plant_key, x, plant_p)
-        _store_config(c, s)
-        if status != STATUS_COMPLETED:
-            _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
-            ended += 1
-            continue
-        s[S_REW] = reward_terms(c, r, u, ep, s)
-        write_observation(y, r, O[i])
-        if k == n_ctrl:
-            # The mission's last row: the kernel applies its input there (with the wind of
-            # that row) and stops; the episode has no action for it, so the last input is
-            # held (zero-order hold; with a delay, the last one that reached the actuators).
-            wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
-            status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
-                           out_x, out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
+    i = lo
+    while i < hi:
+        # (1) Up to `group` running rows to the plant: the action, the actuator chain, the
+        # record and the metrics of row k, each row on its own.
+        g = 0
+        while i < hi and g < group:
+            row = i
+            i += 1
+            if I[row, I_SKIP] != 0 or I[row, I_DONE] != 0:
+                continue
+            s = S[row]
+            k = I[row, I_K]
+            u = s[S_U:S_U + 4]
+            cmd = s[S_CMD:S_CMD + 4]
+            a = s[S_A:S_A + 4]
+            for j in range(4):
+                a[j] = min(max(A[row, j], ep[EP_LOW + j]), ep[EP_HIGH + j])
+            # the controller's place in the loop: the action mode gives u
+            action_input(act_key, a, ap, s[S_Y:S_Y + N_Y], s[S_R:S_R + N_REF],
+                         s[S_AS:S_AS + N_ACT_STATE], Tc, u)
+            if n_delay != 0:
+                delay_command(k, u, s[S_DEL:S_DEL + 4 * N_DELAY_MAX], n_delay)
+            x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
+            wind = draw_wind(k, _rng_of(I, row, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE],
+                             sim_p)
+            status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, s[S_R:S_R + N_REF],
+                           s[S_Y:S_Y + N_Y], s[S_FI:S_FI + 1], sim_p, record, out_x, out_ref,
+                           out_meas, out_u, out_int, out_extra, s[S_M:S_M + N_METRICS],
+                           s[S_FX:S_FX + 12], s[S_FU:S_FU + 4], s[S_FI:S_FI + 1])
             if status != STATUS_COMPLETED:
-                _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
-            else:
-                I[i, I_ROWS] = k + 1
-                _end(I, i, s, STATUS_COMPLETED, DONE_TRUNCATED, k, Tc, ep)
-            ended += 1
+                _end(I, row, s, status, DONE_TERMINATED, k, Tc, ep)
+                ended += 1
+                continue
+            I[row, I_ROWS] = k + 1
+            if lanes:
+                for m in range(n_state):
+                    X[m, g] = s[S_X + m]
+            for j in range(4):
+                CMD[j, g] = cmd[j]
+            WIND[0, g] = wind[0]
+            WIND[1, g] = wind[1]
+            WIND[2, g] = wind[2]
+            rows[g] = row
+            g += 1
+        if g == 0:
+            continue
+        # (2) Their plants over the control period: in lanes (`advance_period_lanes`: a lane
+        # whose new state is not finite takes the scalar `advance`, as `kernel.advance`
+        # computes it), whose plants are time-invariant (time enters through the command and
+        # the wind, which are arguments), so the rows, which may be at different k, share a t;
+        # or a plant that does not gain from lanes (`plant_env_lanes`), row by row.
+        if lanes:
+            X, XN = advance_period_lanes(plant_key, I[rows[0], I_K] * Tc, X, XN, CMD, WIND,
+                                         plant_p, dt, n_sub, going, fs, g)
+        else:
+            for lane in range(g):
+                s = S[rows[lane]]
+                x = advance(plant_key, I[rows[lane], I_K], plant_state(plant_key,
+                                                                       s[S_X:S_X + N_X_MAX]),
+                            s[S_CMD:S_CMD + 4], (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
+                            plant_p, sim_p)
+                for m in range(n_state):
+                    X[m, lane] = x[m]
+        # (3) Each row's next observation and reward, and the mission's end.
+        for lane in range(g):
+            row = rows[lane]
+            s = S[row]
+            for m in range(n_state):
+                s[S_X + m] = X[m, lane]
+            x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
+            k = I[row, I_K] + 1
+            I[row, I_K] = k
+            y = s[S_Y:S_Y + N_Y]
+            r = s[S_R:S_R + N_REF]
+            u = s[S_U:S_U + 4]
+            status = observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p,
+                             _rng_of(I, row, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE],
+                             s[S_E:S_E + 6], y, r, sim_p)
+            c = plant_config(plant_key, x, plant_p)
+            _store_config(c, s)
+            if status != STATUS_COMPLETED:
+                _end(I, row, s, status, DONE_TERMINATED, k, Tc, ep)
+                ended += 1
+                continue
+            s[S_REW] = reward_terms(c, r, u, ep, s)
+            write_observation(y, r, O[row])
+            if k == n_ctrl:
+                # The mission's last row: the kernel applies its input there (with the wind
+                # of that row) and stops; the episode has no action for it, so the last input
+                # is held (zero-order hold; with a delay, the last one that reached the
+                # actuators).
+                cmd = s[S_CMD:S_CMD + 4]
+                fi = s[S_FI:S_FI + 1]
+                wind = draw_wind(k, _rng_of(I, row, I_WRNG), wind_p,
+                                 s[S_W:S_W + N_WIND_STATE], sim_p)
+                status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p,
+                               record, out_x, out_ref, out_meas, out_u, out_int, out_extra,
+                               s[S_M:S_M + N_METRICS], s[S_FX:S_FX + 12], s[S_FU:S_FU + 4],
+                               fi)
+                if status != STATUS_COMPLETED:
+                    _end(I, row, s, status, DONE_TERMINATED, k, Tc, ep)
+                else:
+                    I[row, I_ROWS] = k + 1
+                    _end(I, row, s, STATUS_COMPLETED, DONE_TRUNCATED, k, Tc, ep)
+                ended += 1
     return ended
 
 

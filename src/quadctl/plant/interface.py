@@ -34,7 +34,15 @@ simulation loop names no plant and each plant's functions are inlined into it:
     command and wind; the new states go to XN. Written so that LLVM vectorises its loop over
     lanes; a lane it cannot compute exactly as `advance` does must come out non-finite (the
     engine then recomputes that lane with `advance`). Without it, the engine calls `advance`
-    lane by lane.
+    lane by lane. The lanes share t: in the vector environment (`quadctl.envs`) they may be at
+    different control steps, so a plant with `advance_lanes` must not depend on t (the built-in
+    plants do not: what varies in time, the command and the wind, are arguments).
+``env_lanes`` (a bool, default False)
+    Whether the vector environment (`quadctl.envs`) advances this plant in lanes, groups of
+    rows at a time (`advance_lanes`), rather than row by row with `advance`. A group costs a
+    copy of each row's state in and out, and the rows' other stages then run a group apart,
+    out of the L1 cache: it pays for a heavy step (the rigid body's, 1.3x per environment-step
+    on AMD Zen 1), not for the paper's 12-state RK4 (0.93x there). (0.7.3)
 ``config_lanes(xs, i, p)`` (optional)
     `config` of lane i of a lane group, read from the flat view ``xs = X.reshape(-1)`` of its
     states (`quadctl._jit.lane`): the metrics and the sensor of the lane loop read it for all
@@ -82,6 +90,7 @@ class Plant(Params):
     actuate_thrusts: ClassVar = None
     advance: ClassVar = None
     advance_lanes: ClassVar = None
+    env_lanes: ClassVar[bool] = False
     config_lanes: ClassVar = None
     actuate_lanes: ClassVar = None
     realised: ClassVar = None
@@ -180,6 +189,13 @@ def plant_advance_lanes(key, t, X, XN, CMD, WIND, p, h, n):
                         (WIND[0, lane], WIND[1, lane], WIND[2, lane]), p, h)
         for i in range(len(x)):
             XN[i, lane] = x[i]
+
+
+def plant_env_lanes(key):
+    """Whether the vector environment advances this plant in lanes: its `env_lanes`, if it has
+    `advance_lanes`. Compiled, a constant."""
+    cls = _plant(key)
+    return bool(cls.env_lanes and cls.advance_lanes is not None)
 
 
 def plant_config_lane(key, X, xs, i, p):
@@ -331,6 +347,21 @@ def _ol_advance_lanes(key, t, X, XN, CMD, WIND, p, h, n):
             for i in range(len(x)):
                 XN[i, lane] = x[i]
     return impl_by_lane
+
+
+@overload(plant_env_lanes)
+def _ol_env_lanes(key):
+    cls = _literal_plant(key)
+    if cls is None:
+        return None
+    if cls.env_lanes and cls.advance_lanes is not None:
+        def yes(key):
+            return True
+        return yes
+
+    def no(key):
+        return False
+    return no
 
 
 @overload(plant_config_lane)

@@ -255,6 +255,7 @@ RigidBodyPlant.actuate_wrench = rb_actuate_wrench
 RigidBodyPlant.actuate_thrusts = rb_actuate_thrusts
 RigidBodyPlant.advance = rb_advance
 RigidBodyPlant.advance_lanes = rb_advance_lanes
+RigidBodyPlant.env_lanes = True        # its 17-state RK4 pays for a lane group (interface)
 RigidBodyPlant.realised = rb_realised
 RigidBodyPlant.ground = rb_ground
 RigidBodyPlant.extras = rb_extras

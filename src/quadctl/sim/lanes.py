@@ -204,6 +204,54 @@ def _finite_sum12(x):
                          + x[10] + x[11])
 
 
+@hot
+def advance_period_lanes(plant_key, t, X, XN, CMD, WIND, plant_p, dt, n_sub, active, fs, n):
+    """The plants of lanes 0..n-1 over one control period from time t: n_sub steps of the
+    plant's `advance_lanes` with the commands CMD and the winds WIND held (column l: lane l).
+    A running lane whose new state is not finite is recomputed by the scalar step, as
+    `kernel.run_mission` takes it (the lane loop's formula does not apply there, or the run
+    diverges); then the new states become the states (the arrays swap: returns (X, XN), X
+    holding the states at the period's end; a lane that is not `active` goes on being
+    computed, and nothing reads it). fs is the flat view of the step's flags F (row F_FINITE).
+    The batch engine's lane loop and the vector environment's step (`quadctl.envs.kernel`)
+    both advance their plants with it."""
+    n_state = X.shape[0]
+    for j in range(n_sub):
+        tj = t + j * dt
+        plant_advance_lanes(plant_key, tj, X, XN, CMD, WIND, plant_p, dt, n)
+        xn = flat(XN)
+        redo = 0
+        if n_state == 12:
+            # The paper's 12-state: the lane's column in registers (`quadctl._jit.lane12`).
+            for i in range(n):
+                ok = _finite_sum12(lane12(xn, i))
+                fs[at(F_FINITE, i)] = 1.0 if ok else 0.0
+                redo += 1 if active[i] and not ok else 0
+        else:
+            for i in range(n):
+                fs[at(F_FINITE, i)] = 1.0
+            for m in range(n_state):
+                for i in range(n):
+                    ok = math.isfinite(xn[at(m, i)])
+                    fs[at(F_FINITE, i)] = fs[at(F_FINITE, i)] if ok else 0.0
+            for i in range(n):
+                redo += 1 if active[i] and fs[at(F_FINITE, i)] == 0.0 else 0
+        if redo != 0:
+            for lane in range(n):
+                if active[lane] and fs[at(F_FINITE, lane)] == 0.0:
+                    # The command as an array of its own: `advance` is then called with the
+                    # argument types of the scalar loop (`kernel.advance`), and numba
+                    # compiles it once for both (docs/engine.md, "Compile time").
+                    x = plant_advance(plant_key, tj, plant_state(plant_key, X[:, lane]),
+                                      np.ascontiguousarray(CMD[:, lane]),
+                                      (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
+                                      plant_p, dt)
+                    for m in range(n_state):
+                        XN[m, lane] = x[m]
+        X, XN = XN, X
+    return X, XN
+
+
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
 def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wind_pcg,
            wind_p, ctrl_key, ctrl_p, CS, sim_p, n, st, rw, M, FX, FU, FI, CMD, WIND, r, Y, S,
@@ -258,7 +306,6 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     F = borrow(F)
     EW = borrow(EW)
     xs = flat(X)
-    xn = flat(XN)
     ys = flat(Y)
     ss = flat(S)
     es = flat(E)
@@ -289,7 +336,6 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
     n_sub = int(sim_p[SP_NSUB])
     Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
     n_ctrl = int(sim_p[SP_NCTRL])
-    n_state = X.shape[0]
     n_int = int(sim_p[SP_NINT])
     gr_row = max(int(sim_p[SP_GR]), 0)
     has_gr = sim_p[SP_GR] >= 0.0
@@ -422,43 +468,9 @@ def _lanes(plant_key, X, XN, plant_p, waypoints, knots, psi_d, sensor_p, pcg, wi
         k_last = k
         if n_active == 0 or k == n_ctrl:
             break
-        for j in range(n_sub):
-            tj = t + j * dt
-            plant_advance_lanes(plant_key, tj, X, XN, CMD, WIND, plant_p, dt, n)
-            # A running lane whose new state is not finite is recomputed by the scalar step, as
-            # `kernel.run_mission` takes it (the lane loop's formula does not apply there, or
-            # the run diverges); then the new states become the states (the arrays swap; a
-            # lane that has ended goes on being computed, and nothing reads it).
-            redo = 0
-            if n_state == 12:
-                # The paper's 12-state: the lane's column in registers (`quadctl._jit.lane12`).
-                for i in range(n):
-                    ok = _finite_sum12(lane12(xn, i))
-                    fs[at(F_FINITE, i)] = 1.0 if ok else 0.0
-                    redo += 1 if active[i] and not ok else 0
-            else:
-                for i in range(n):
-                    fs[at(F_FINITE, i)] = 1.0
-                for m in range(n_state):
-                    for i in range(n):
-                        ok = math.isfinite(xn[at(m, i)])
-                        fs[at(F_FINITE, i)] = fs[at(F_FINITE, i)] if ok else 0.0
-                for i in range(n):
-                    redo += 1 if active[i] and fs[at(F_FINITE, i)] == 0.0 else 0
-            if redo != 0:
-                for lane in range(n):
-                    if active[lane] and fs[at(F_FINITE, lane)] == 0.0:
-                        # The command as an array of its own: `advance` is then called with
-                        # the argument types of the scalar loop (`kernel.advance`), and numba
-                        # compiles it once for both (docs/engine.md, "Compile time").
-                        x = plant_advance(plant_key, tj, plant_state(plant_key, X[:, lane]),
-                                          np.ascontiguousarray(CMD[:, lane]),
-                                          (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
-                                          plant_p, dt)
-                        for m in range(n_state):
-                            XN[m, lane] = x[m]
-            X, XN = XN, X
-            xs, xn = xn, xs
+        X, XN = advance_period_lanes(plant_key, t, X, XN, CMD, WIND, plant_p, dt, n_sub,
+                                     active, fs, n)
+        xs = flat(X)
     for lane in range(n):
         if active[lane]:
             rw[lane] = k_last + 1

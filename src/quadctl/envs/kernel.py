@@ -409,12 +409,71 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
     n_ctrl = int(sim_p[SP_NCTRL])
     n_delay = int(sim_p[SP_DELAY])
     psi_d = ep[EP_PSI_D]
+    ended = 0
+    if not plant_env_lanes(plant_key):
+        # Row by row (the paper's plant: its RK4 is too light for a group to pay, and the
+        # group's loop taken with groups of one cost it ~660 instructions per step more).
+        for i in range(lo, hi):
+            if I[i, I_SKIP] != 0 or I[i, I_DONE] != 0:
+                continue
+            s = S[i]
+            k = I[i, I_K]
+            y = s[S_Y:S_Y + N_Y]
+            r = s[S_R:S_R + N_REF]
+            u = s[S_U:S_U + 4]
+            cmd = s[S_CMD:S_CMD + 4]
+            m = s[S_M:S_M + N_METRICS]
+            a = s[S_A:S_A + 4]
+            fx = s[S_FX:S_FX + 12]
+            fu = s[S_FU:S_FU + 4]
+            fi = s[S_FI:S_FI + 1]
+            for j in range(4):
+                a[j] = min(max(A[i, j], ep[EP_LOW + j]), ep[EP_HIGH + j])
+            # the controller's place in the loop: the action mode gives u
+            action_input(act_key, a, ap, y, r, s[S_AS:S_AS + N_ACT_STATE], Tc, u)
+            if n_delay != 0:
+                delay_command(k, u, s[S_DEL:S_DEL + 4 * N_DELAY_MAX], n_delay)
+            x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
+            wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
+            status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
+                           out_x, out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
+            if status != STATUS_COMPLETED:
+                _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
+                ended += 1
+                continue
+            I[i, I_ROWS] = k + 1
+            x = advance(plant_key, k, x, cmd, wind, plant_p, sim_p)
+            _store_state(x, s)
+            k += 1
+            I[i, I_K] = k
+            status = observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p,
+                             _rng_of(I, i, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE],
+                             s[S_E:S_E + 6], y, r, sim_p)
+            c = plant_config(plant_key, x, plant_p)
+            _store_config(c, s)
+            if status != STATUS_COMPLETED:
+                _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
+                ended += 1
+                continue
+            s[S_REW] = reward_terms(c, r, u, ep, s)
+            write_observation(y, r, O[i])
+            if k == n_ctrl:
+                # The mission's last row: the kernel applies its input there (with the wind of
+                # that row) and stops; the episode has no action for it, so the last input is
+                # held (zero-order hold; with a delay, the last one that reached the actuators).
+                wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
+                status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
+                               out_x, out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
+                if status != STATUS_COMPLETED:
+                    _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
+                else:
+                    I[i, I_ROWS] = k + 1
+                    _end(I, i, s, STATUS_COMPLETED, DONE_TRUNCATED, k, Tc, ep)
+                ended += 1
+        return ended
     # The plants of up to ENV_GROUP rows at a time, advanced together in lanes (structure of
-    # arrays, column g: the g-th row of the group), as the batch engine advances a lane group;
-    # one row at a time for a plant that does not gain from it (`plant_env_lanes`).
+    # arrays, column g: the g-th row of the group), as the batch engine advances a lane group.
     n_state = len(plant_state(plant_key, S[0, S_X:S_X + N_X_MAX])) if hi > lo else 0
-    lanes = plant_env_lanes(plant_key)
-    group = ENV_GROUP if lanes else 1
     X = np.zeros((n_state, LANES))
     XN = np.zeros((n_state, LANES))
     CMD = np.zeros((4, LANES))
@@ -423,13 +482,12 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
     fs = flat(F)
     going = np.ones(LANES, dtype=np.bool_)
     rows = np.zeros(LANES, dtype=np.int64)
-    ended = 0
     i = lo
     while i < hi:
-        # (1) Up to `group` running rows to the plant: the action, the actuator chain, the
+        # (1) Up to ENV_GROUP running rows to the plant: the action, the actuator chain, the
         # record and the metrics of row k, each row on its own.
         g = 0
-        while i < hi and g < group:
+        while i < hi and g < ENV_GROUP:
             row = i
             i += 1
             if I[row, I_SKIP] != 0 or I[row, I_DONE] != 0:
@@ -458,9 +516,8 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
                 ended += 1
                 continue
             I[row, I_ROWS] = k + 1
-            if lanes:
-                for m in range(n_state):
-                    X[m, g] = s[S_X + m]
+            for q in range(n_state):
+                X[q, g] = s[S_X + q]
             for j in range(4):
                 CMD[j, g] = cmd[j]
             WIND[0, g] = wind[0]
@@ -473,26 +530,15 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
         # (2) Their plants over the control period: in lanes (`advance_period_lanes`: a lane
         # whose new state is not finite takes the scalar `advance`, as `kernel.advance`
         # computes it), whose plants are time-invariant (time enters through the command and
-        # the wind, which are arguments), so the rows, which may be at different k, share a t;
-        # or a plant that does not gain from lanes (`plant_env_lanes`), row by row.
-        if lanes:
-            X, XN = advance_period_lanes(plant_key, I[rows[0], I_K] * Tc, X, XN, CMD, WIND,
-                                         plant_p, dt, n_sub, going, fs, g)
-        else:
-            for lane in range(g):
-                s = S[rows[lane]]
-                x = advance(plant_key, I[rows[lane], I_K], plant_state(plant_key,
-                                                                       s[S_X:S_X + N_X_MAX]),
-                            s[S_CMD:S_CMD + 4], (WIND[0, lane], WIND[1, lane], WIND[2, lane]),
-                            plant_p, sim_p)
-                for m in range(n_state):
-                    X[m, lane] = x[m]
+        # the wind, which are arguments), so the rows, which may be at different k, share a t.
+        X, XN = advance_period_lanes(plant_key, I[rows[0], I_K] * Tc, X, XN, CMD, WIND,
+                                     plant_p, dt, n_sub, going, fs, g)
         # (3) Each row's next observation and reward, and the mission's end.
         for lane in range(g):
             row = rows[lane]
             s = S[row]
-            for m in range(n_state):
-                s[S_X + m] = X[m, lane]
+            for q in range(n_state):
+                s[S_X + q] = X[q, lane]
             x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
             k = I[row, I_K] + 1
             I[row, I_K] = k

@@ -24,6 +24,8 @@ from numba.core import cgutils, ir_utils
 from numba.extending import intrinsic, overload
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
+from quadctl import _inline_copy
+
 
 def _source_digest() -> str:
     """Hash of every module of the package (and numba's version)."""
@@ -47,6 +49,10 @@ def cache_dir() -> Path:
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(cache_dir())
+
+# numba's inliner copies a callee's IR in time O(blocks x variables); one memo per inlined call
+# makes it linear, with the same machine code: ~5x less time to compile a loop (_inline_copy).
+INLINE_MEMO = _inline_copy.install()
 
 # LLVM vectorises a loop only if it can check, in few comparisons made before the loop, that the
 # arrays it reads and writes do not overlap (default: at most 8 checks). The lane loops of

@@ -15,9 +15,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
-import sys
+
+from _ab import in_turns, parse_trees
 
 CHILD = r"""
 import json, sys, time
@@ -50,23 +49,12 @@ def main():
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args()
-    trees = [t.split("=", 1) for t in args.tree]
+    trees = parse_trees(ap, args.tree)
     scenarios = args.scenario or ["paper-fl-noise", "paper-fl", "paper-asmc-noise"]
-    got = {(s, label): [] for s in scenarios for label, _ in trees}
-    versions = {}
-    for s in scenarios:
-        for _ in range(args.rounds):
-            for label, src in trees:
-                env = dict(os.environ, PYTHONPATH=os.path.abspath(src))
-                res = subprocess.run(
-                    [sys.executable, "-c", CHILD, s, str(args.runs), str(args.duration),
-                     str(args.threads), str(args.repeats)],
-                    env=env, capture_output=True, text=True, check=True)
-                r = json.loads(res.stdout.strip().splitlines()[-1])
-                versions[label] = r["version"]
-                got[(s, label)] += r["runs"]
-                print(s, label, [round(x["thread_cpu_ns"] or x["cpu_ns"], 1) for x in r["runs"]],
-                      flush=True)
+    got, versions = in_turns(
+        "batch_ab", CHILD, trees, scenarios, args.rounds,
+        lambda s: [s, str(args.runs), str(args.duration), str(args.threads), str(args.repeats)],
+        lambda runs: [round(x["thread_cpu_ns"] or x["cpu_ns"], 1) for x in runs])
     rows = []
     base = trees[0][0]
     print(f"\n| scenario | {' | '.join(f'{lb} CPU ns/step' for lb, _ in trees)} | "

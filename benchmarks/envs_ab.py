@@ -16,9 +16,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
-import sys
+
+from _ab import in_turns, parse_trees
 
 CHILD = r"""
 import json, sys, time
@@ -71,30 +70,12 @@ def main():
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args()
-    trees = []
-    for t in args.tree:
-        label, sep, src = t.partition("=")
-        if not sep or not label or not os.path.isdir(src):
-            ap.error(f"--tree {t!r}: expected LABEL=SRC with SRC a directory")
-        trees.append((label, src))
+    trees = parse_trees(ap, args.tree)
     cases = args.case or ["paper", "rigid-body"]
-    got = {(c, label): [] for c in cases for label, _ in trees}
-    versions = {}
-    for c in cases:
-        for _ in range(args.rounds):
-            for label, src in trees:
-                env = dict(os.environ, PYTHONPATH=os.path.abspath(src))
-                res = subprocess.run(
-                    [sys.executable, "-c", CHILD, c, str(args.envs), str(args.steps),
-                     str(args.repeats)], env=env, capture_output=True, text=True)
-                if res.returncode != 0:
-                    sys.exit(f"envs_ab: tree {label} ({src}), case {c}: "
-                             f"{res.stderr.strip().splitlines()[-1]}")
-                r = json.loads(res.stdout.strip().splitlines()[-1])
-                versions[label] = r["version"]
-                got[(c, label)] += r["runs"]
-                print(c, label, [(round(x["kernel_ns"]), round(x["api_ns"])) for x in r["runs"]],
-                      flush=True)
+    got, versions = in_turns(
+        "envs_ab", CHILD, trees, cases, args.rounds,
+        lambda c: [c, str(args.envs), str(args.steps), str(args.repeats)],
+        lambda runs: [(round(x["kernel_ns"]), round(x["api_ns"])) for x in runs])
     base, last = trees[0][0], trees[-1][0]
     rows = []
     print(f"\n| case | {' | '.join(f'{lb} kernel / API ns' for lb, _ in trees)} | "

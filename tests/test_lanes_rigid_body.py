@@ -88,6 +88,29 @@ def test_the_lane_step_is_rb_rk4_step_bit_for_bit(preset, aero, ground_effect):
         assert (XO[3:6, :n] != XN[3:6, :n]).any(axis=0).sum() >= n - 3
 
 
+def test_the_plants_the_environment_takes_in_lanes_do_not_depend_on_time():
+    """The vector environment advances the rows of a lane group with one time argument, though
+    they may be at different control steps (`Plant.env_lanes`): every plant it takes in lanes
+    must give the same bits at any t, in lanes and in its scalar `advance`."""
+    from quadctl.plant.interface import plant_class, plant_kinds
+
+    in_lanes = [k for k in plant_kinds() if plant_class(k).env_lanes]
+    assert in_lanes == ["rigid-body"]
+    cls = plant_class("rigid-body")
+    p, vehicle = _plant("crazyflie", True, True)
+    X, CMD, WIND = _lane_inputs(np.random.default_rng(11), vehicle)
+    at = {}
+    for t in (0.0, 7.25, 1e4):
+        XN = np.zeros((N_RB_STATE, LANES))
+        cls.advance_lanes(t, X, XN, CMD, WIND, p, H, LANES)
+        scalar = [np.array(cls.advance(t, cls.state(X[:, lane].copy()), CMD[:, lane].copy(),
+                                       tuple(WIND[:, lane]), p, H)) for lane in (0, 5)]
+        at[t] = (_bits(XN), [_bits(x) for x in scalar])
+    for t in (7.25, 1e4):
+        assert np.array_equal(at[t][0], at[0.0][0])
+        assert all(np.array_equal(a, b) for a, b in zip(at[t][1], at[0.0][1]))
+
+
 def test_a_lane_is_its_own_inputs_alone():
     """A lane's result does not depend on the other lanes: the same state in every lane gives
     the same bits in every lane, and those of that state stepped alone in lane 0."""

@@ -368,6 +368,82 @@ def env_reset(plant_key, lo, hi, X0, S, I, plant_p, waypoints, knots, sensor_p, 
     return first_bad
 
 
+@hot
+def _before_plant(plant_key, act_key, i, A, S, I, plant_p, wind_p, sim_p, ep, ap, record,
+                  outs, Tc, n_delay):
+    """Row i to its plant: the action clipped to its bounds and taken as the controller's input,
+    the actuator chain, the record and the metrics of control step k. Returns (status, x, cmd,
+    wind); an episode that ended here is marked done."""
+    s = S[i]
+    k = I[i, I_K]
+    u = s[S_U:S_U + 4]
+    cmd = s[S_CMD:S_CMD + 4]
+    a = s[S_A:S_A + 4]
+    for j in range(4):
+        a[j] = min(max(A[i, j], ep[EP_LOW + j]), ep[EP_HIGH + j])
+    # the controller's place in the loop: the action mode gives u
+    action_input(act_key, a, ap, s[S_Y:S_Y + N_Y], s[S_R:S_R + N_REF],
+                 s[S_AS:S_AS + N_ACT_STATE], Tc, u)
+    if n_delay != 0:
+        delay_command(k, u, s[S_DEL:S_DEL + 4 * N_DELAY_MAX], n_delay)
+    x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
+    wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
+    status = _apply_row(plant_key, k, x, s, cmd, wind, plant_p, sim_p, record, outs)
+    if status != STATUS_COMPLETED:
+        _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
+    else:
+        I[i, I_ROWS] = k + 1
+    return status, x, cmd, wind
+
+
+@hot
+def _apply_row(plant_key, k, x, s, cmd, wind, plant_p, sim_p, record, outs):
+    """`kernel.apply` on row s's arrays, for control step k."""
+    out_x, out_ref, out_meas, out_u, out_int, out_extra = outs
+    fi = s[S_FI:S_FI + 1]
+    return apply(plant_key, "u", k, x, s[S_U:S_U + 4], cmd, wind, plant_p, s[S_R:S_R + N_REF],
+                 s[S_Y:S_Y + N_Y], fi, sim_p, record, out_x, out_ref, out_meas, out_u,
+                 out_int, out_extra, s[S_M:S_M + N_METRICS], s[S_FX:S_FX + 12],
+                 s[S_FU:S_FU + 4], fi)
+
+
+@hot
+def _after_plant(plant_key, i, x, S, I, plant_p, waypoints, knots, psi_d, sensor_p, wind_p,
+                 sim_p, ep, O, record, outs, Tc, n_ctrl):
+    """Row i after its plant has advanced to state x (stored in the row): control step k + 1's
+    measurement, reference, reward and observation, and at the mission's last step its end.
+    Returns 1 if the episode ended, else 0."""
+    s = S[i]
+    k = I[i, I_K] + 1
+    I[i, I_K] = k
+    y = s[S_Y:S_Y + N_Y]
+    r = s[S_R:S_R + N_REF]
+    status = observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p,
+                     _rng_of(I, i, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE], s[S_E:S_E + 6],
+                     y, r, sim_p)
+    c = plant_config(plant_key, x, plant_p)
+    _store_config(c, s)
+    if status != STATUS_COMPLETED:
+        _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
+        return 1
+    s[S_REW] = reward_terms(c, r, s[S_U:S_U + 4], ep, s)
+    write_observation(y, r, O[i])
+    if k != n_ctrl:
+        return 0
+    # The mission's last row: the kernel applies its input there (with the wind of that row)
+    # and stops; the episode has no action for it, so the last input is held (zero-order hold;
+    # with a delay, the last one that reached the actuators).
+    wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
+    status = _apply_row(plant_key, k, x, s, s[S_CMD:S_CMD + 4], wind, plant_p, sim_p, record,
+                        outs)
+    if status != STATUS_COMPLETED:
+        _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
+    else:
+        I[i, I_ROWS] = k + 1
+        _end(I, i, s, STATUS_COMPLETED, DONE_TRUNCATED, k, Tc, ep)
+    return 1
+
+
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
 def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p, wind_p,
              sim_p, ep, ap, O, rec, record):
@@ -397,12 +473,9 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
             for j in range(4):
                 if not math.isfinite(A[i, j]):
                     return -1 - i
-    out_x = rec[:, REC_X:REC_X + 12]
-    out_ref = rec[:, REC_REF:REC_REF + N_REF]
-    out_meas = rec[:, REC_MEAS:REC_MEAS + N_MEAS]
-    out_u = rec[:, REC_U:REC_U + 4]
-    out_int = rec[:, REC_INT:REC_INT + 1]
-    out_extra = rec[:, REC_EXTRA:]
+    outs = (rec[:, REC_X:REC_X + 12], rec[:, REC_REF:REC_REF + N_REF],
+            rec[:, REC_MEAS:REC_MEAS + N_MEAS], rec[:, REC_U:REC_U + 4],
+            rec[:, REC_INT:REC_INT + 1], rec[:, REC_EXTRA:])
     Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
     dt = sim_p[SP_DT]
     n_sub = int(sim_p[SP_NSUB])
@@ -416,60 +489,16 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
         for i in range(lo, hi):
             if I[i, I_SKIP] != 0 or I[i, I_DONE] != 0:
                 continue
-            s = S[i]
-            k = I[i, I_K]
-            y = s[S_Y:S_Y + N_Y]
-            r = s[S_R:S_R + N_REF]
-            u = s[S_U:S_U + 4]
-            cmd = s[S_CMD:S_CMD + 4]
-            m = s[S_M:S_M + N_METRICS]
-            a = s[S_A:S_A + 4]
-            fx = s[S_FX:S_FX + 12]
-            fu = s[S_FU:S_FU + 4]
-            fi = s[S_FI:S_FI + 1]
-            for j in range(4):
-                a[j] = min(max(A[i, j], ep[EP_LOW + j]), ep[EP_HIGH + j])
-            # the controller's place in the loop: the action mode gives u
-            action_input(act_key, a, ap, y, r, s[S_AS:S_AS + N_ACT_STATE], Tc, u)
-            if n_delay != 0:
-                delay_command(k, u, s[S_DEL:S_DEL + 4 * N_DELAY_MAX], n_delay)
-            x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
-            wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
-            status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
-                           out_x, out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
+            status, x, cmd, wind = _before_plant(plant_key, act_key, i, A, S, I, plant_p,
+                                                 wind_p, sim_p, ep, ap, record, outs, Tc,
+                                                 n_delay)
             if status != STATUS_COMPLETED:
-                _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
                 ended += 1
                 continue
-            I[i, I_ROWS] = k + 1
-            x = advance(plant_key, k, x, cmd, wind, plant_p, sim_p)
-            _store_state(x, s)
-            k += 1
-            I[i, I_K] = k
-            status = observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p,
-                             _rng_of(I, i, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE],
-                             s[S_E:S_E + 6], y, r, sim_p)
-            c = plant_config(plant_key, x, plant_p)
-            _store_config(c, s)
-            if status != STATUS_COMPLETED:
-                _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
-                ended += 1
-                continue
-            s[S_REW] = reward_terms(c, r, u, ep, s)
-            write_observation(y, r, O[i])
-            if k == n_ctrl:
-                # The mission's last row: the kernel applies its input there (with the wind of
-                # that row) and stops; the episode has no action for it, so the last input is
-                # held (zero-order hold; with a delay, the last one that reached the actuators).
-                wind = draw_wind(k, _rng_of(I, i, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE], sim_p)
-                status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p, record,
-                               out_x, out_ref, out_meas, out_u, out_int, out_extra, m, fx, fu, fi)
-                if status != STATUS_COMPLETED:
-                    _end(I, i, s, status, DONE_TERMINATED, k, Tc, ep)
-                else:
-                    I[i, I_ROWS] = k + 1
-                    _end(I, i, s, STATUS_COMPLETED, DONE_TRUNCATED, k, Tc, ep)
-                ended += 1
+            x = advance(plant_key, I[i, I_K], x, cmd, wind, plant_p, sim_p)
+            _store_state(x, S[i])
+            ended += _after_plant(plant_key, i, x, S, I, plant_p, waypoints, knots, psi_d,
+                                  sensor_p, wind_p, sim_p, ep, O, record, outs, Tc, n_ctrl)
         return ended
     # The plants of up to ENV_GROUP rows at a time, advanced together in lanes (structure of
     # arrays, column g: the g-th row of the group), as the batch engine advances a lane group.
@@ -484,40 +513,21 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
     rows = np.zeros(LANES, dtype=np.int64)
     i = lo
     while i < hi:
-        # (1) Up to ENV_GROUP running rows to the plant: the action, the actuator chain, the
-        # record and the metrics of row k, each row on its own.
+        # (1) Up to ENV_GROUP running rows to the plant, each on its own.
         g = 0
         while i < hi and g < ENV_GROUP:
             row = i
             i += 1
             if I[row, I_SKIP] != 0 or I[row, I_DONE] != 0:
                 continue
-            s = S[row]
-            k = I[row, I_K]
-            u = s[S_U:S_U + 4]
-            cmd = s[S_CMD:S_CMD + 4]
-            a = s[S_A:S_A + 4]
-            for j in range(4):
-                a[j] = min(max(A[row, j], ep[EP_LOW + j]), ep[EP_HIGH + j])
-            # the controller's place in the loop: the action mode gives u
-            action_input(act_key, a, ap, s[S_Y:S_Y + N_Y], s[S_R:S_R + N_REF],
-                         s[S_AS:S_AS + N_ACT_STATE], Tc, u)
-            if n_delay != 0:
-                delay_command(k, u, s[S_DEL:S_DEL + 4 * N_DELAY_MAX], n_delay)
-            x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
-            wind = draw_wind(k, _rng_of(I, row, I_WRNG), wind_p, s[S_W:S_W + N_WIND_STATE],
-                             sim_p)
-            status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, s[S_R:S_R + N_REF],
-                           s[S_Y:S_Y + N_Y], s[S_FI:S_FI + 1], sim_p, record, out_x, out_ref,
-                           out_meas, out_u, out_int, out_extra, s[S_M:S_M + N_METRICS],
-                           s[S_FX:S_FX + 12], s[S_FU:S_FU + 4], s[S_FI:S_FI + 1])
+            status, x, cmd, wind = _before_plant(plant_key, act_key, row, A, S, I, plant_p,
+                                                 wind_p, sim_p, ep, ap, record, outs, Tc,
+                                                 n_delay)
             if status != STATUS_COMPLETED:
-                _end(I, row, s, status, DONE_TERMINATED, k, Tc, ep)
                 ended += 1
                 continue
-            I[row, I_ROWS] = k + 1
             for q in range(n_state):
-                X[q, g] = s[S_X + q]
+                X[q, g] = x[q]
             for j in range(4):
                 CMD[j, g] = cmd[j]
             WIND[0, g] = wind[0]
@@ -540,41 +550,8 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
             for q in range(n_state):
                 s[S_X + q] = X[q, lane]
             x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
-            k = I[row, I_K] + 1
-            I[row, I_K] = k
-            y = s[S_Y:S_Y + N_Y]
-            r = s[S_R:S_R + N_REF]
-            u = s[S_U:S_U + 4]
-            status = observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p,
-                             _rng_of(I, row, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE],
-                             s[S_E:S_E + 6], y, r, sim_p)
-            c = plant_config(plant_key, x, plant_p)
-            _store_config(c, s)
-            if status != STATUS_COMPLETED:
-                _end(I, row, s, status, DONE_TERMINATED, k, Tc, ep)
-                ended += 1
-                continue
-            s[S_REW] = reward_terms(c, r, u, ep, s)
-            write_observation(y, r, O[row])
-            if k == n_ctrl:
-                # The mission's last row: the kernel applies its input there (with the wind
-                # of that row) and stops; the episode has no action for it, so the last input
-                # is held (zero-order hold; with a delay, the last one that reached the
-                # actuators).
-                cmd = s[S_CMD:S_CMD + 4]
-                fi = s[S_FI:S_FI + 1]
-                wind = draw_wind(k, _rng_of(I, row, I_WRNG), wind_p,
-                                 s[S_W:S_W + N_WIND_STATE], sim_p)
-                status = apply(plant_key, "u", k, x, u, cmd, wind, plant_p, r, y, fi, sim_p,
-                               record, out_x, out_ref, out_meas, out_u, out_int, out_extra,
-                               s[S_M:S_M + N_METRICS], s[S_FX:S_FX + 12], s[S_FU:S_FU + 4],
-                               fi)
-                if status != STATUS_COMPLETED:
-                    _end(I, row, s, status, DONE_TERMINATED, k, Tc, ep)
-                else:
-                    I[row, I_ROWS] = k + 1
-                    _end(I, row, s, STATUS_COMPLETED, DONE_TRUNCATED, k, Tc, ep)
-                ended += 1
+            ended += _after_plant(plant_key, row, x, S, I, plant_p, waypoints, knots, psi_d,
+                                  sensor_p, wind_p, sim_p, ep, O, record, outs, Tc, n_ctrl)
     return ended
 
 

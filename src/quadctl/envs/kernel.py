@@ -526,8 +526,9 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
             if status != STATUS_COMPLETED:
                 ended += 1
                 continue
-            for q in range(n_state):
-                X[q, g] = x[q]
+            s = S[row]
+            for q in range(n_state):                 # from the row: x is a tuple
+                X[q, g] = s[S_X + q]
             for j in range(4):
                 CMD[j, g] = cmd[j]
             WIND[0, g] = wind[0]

@@ -4,6 +4,7 @@ code."""
 
 from __future__ import annotations
 
+import os
 import re
 
 import numpy as np
@@ -82,6 +83,9 @@ def count_var_copies(monkeypatch):
 
 
 def test_the_inliner_copies_with_one_memo_by_default():
+    if os.environ.get("QUADCTL_INLINE_MEMO", "1") == "0":
+        assert not INLINE_MEMO and not _inline_copy.install()
+        return
     assert INLINE_MEMO, "numba's inliner changed shape: quadctl._inline_copy is not in place"
     assert _inline_copy.install()          # idempotent
 

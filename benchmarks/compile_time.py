@@ -38,7 +38,8 @@ def one(kinds: str, memo: bool) -> dict:
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
-        raise SystemExit(f"warmup failed ({'memo' if memo else 'numba'}): {proc.stderr.strip()}")
+        last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
+        raise SystemExit(f"compile_time: warmup failed ({'memo' if memo else 'numba'}): {last}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return {"memo": memo, "wall_s": round(wall, 2), "cpu_s": round(cpu, 2)}
 

@@ -20,7 +20,8 @@ for a lane whose new state is not finite; the same bits as `advance`): `env_step
 running rows through the action and `apply` one by one until it has a group, then their plants
 over the period in lanes, then each row's `observe` and reward (0.7.3). Each row draws from its
 own generators, so the order of the rows' stages changes no number. The paper's plant goes row
-by row (a group of one): its RK4 is too light for a group to pay (`Plant.env_lanes`).
+by row (a group of one): its RK4 is too light for a group to pay (`Plant.env_lanes`). Only the
+loop a plant takes is compiled (`_plants_of_rows`, 0.7.5).
 
 All the loop state of N environments lives in arrays owned by the Python object: one float64
 row per environment in `S` (layout ``S_*``: the plant state, the paper's 12-state, measurement,
@@ -455,53 +456,84 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
     divergence rules, 2 truncated at the mission's end). With `record`, row k of `rec` (column
     blocks REC_*) receives row k of the run, as the kernel's out_* arrays (one environment).
     """
-    A = borrow(A)
-    S = borrow(S)
-    I = borrow(I)
-    plant_p = borrow(plant_p)
-    waypoints = borrow(waypoints)
-    knots = borrow(knots)
-    sensor_p = borrow(sensor_p)
-    wind_p = borrow(wind_p)
-    sim_p = borrow(sim_p)
-    ep = borrow(ep)
-    ap = borrow(ap)
-    O = borrow(O)
-    rec = borrow(rec)
-    for i in range(lo, hi):
-        if I[i, I_SKIP] == 0 and I[i, I_DONE] == 0:
-            for j in range(4):
-                if not math.isfinite(A[i, j]):
-                    return -1 - i
-    outs = (rec[:, REC_X:REC_X + 12], rec[:, REC_REF:REC_REF + N_REF],
-            rec[:, REC_MEAS:REC_MEAS + N_MEAS], rec[:, REC_U:REC_U + 4],
-            rec[:, REC_INT:REC_INT + 1], rec[:, REC_EXTRA:])
-    Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
-    dt = sim_p[SP_DT]
-    n_sub = int(sim_p[SP_NSUB])
-    n_ctrl = int(sim_p[SP_NCTRL])
-    n_delay = int(sim_p[SP_DELAY])
-    psi_d = ep[EP_PSI_D]
-    ended = 0
-    if not plant_env_lanes(plant_key):
-        # Row by row (the paper's plant: its RK4 is too light for a group to pay, and the
-        # group's loop taken with groups of one cost it ~660 instructions per step more).
+    return _plants_of_rows(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots,
+                           sensor_p, wind_p, sim_p, ep, ap, O, rec, record)
+
+
+def _step_of(loop):
+    """`env_step`'s body around `loop` (`_by_row` or `_in_groups`, inlined): the arrays
+    borrowed, the actions checked, the period's constants, then the loop. Each of the two is
+    compiled as a function of its own (`_plants_of_rows`), and borrows its arrays itself: views
+    borrowed in `env_step` and passed in would reach it as opaque arguments, whose reference
+    counts LLVM can no longer drop (measured: 3900 instructions per paper-plant step against
+    3267)."""
+
+    def step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p, wind_p,
+             sim_p, ep, ap, O, rec, record):
+        A = borrow(A)
+        S = borrow(S)
+        I = borrow(I)
+        plant_p = borrow(plant_p)
+        waypoints = borrow(waypoints)
+        knots = borrow(knots)
+        sensor_p = borrow(sensor_p)
+        wind_p = borrow(wind_p)
+        sim_p = borrow(sim_p)
+        ep = borrow(ep)
+        ap = borrow(ap)
+        O = borrow(O)
+        rec = borrow(rec)
         for i in range(lo, hi):
-            if I[i, I_SKIP] != 0 or I[i, I_DONE] != 0:
-                continue
-            status, x, cmd, wind = _before_plant(plant_key, act_key, i, A, S, I, plant_p,
-                                                 wind_p, sim_p, ep, ap, record, outs, Tc,
-                                                 n_delay)
-            if status != STATUS_COMPLETED:
-                ended += 1
-                continue
-            x = advance(plant_key, I[i, I_K], x, cmd, wind, plant_p, sim_p)
-            _store_state(x, S[i])
-            ended += _after_plant(plant_key, i, x, S, I, plant_p, waypoints, knots, psi_d,
-                                  sensor_p, wind_p, sim_p, ep, O, record, outs, Tc, n_ctrl)
-        return ended
-    # The plants of up to ENV_GROUP rows at a time, advanced together in lanes (structure of
-    # arrays, column g: the g-th row of the group), as the batch engine advances a lane group.
+            if I[i, I_SKIP] == 0 and I[i, I_DONE] == 0:
+                for j in range(4):
+                    if not math.isfinite(A[i, j]):
+                        return -1 - i
+        outs = (rec[:, REC_X:REC_X + 12], rec[:, REC_REF:REC_REF + N_REF],
+                rec[:, REC_MEAS:REC_MEAS + N_MEAS], rec[:, REC_U:REC_U + 4],
+                rec[:, REC_INT:REC_INT + 1], rec[:, REC_EXTRA:])
+        Tc = sim_p[SP_NSUB] * sim_p[SP_DT]
+        dt = sim_p[SP_DT]
+        n_sub = int(sim_p[SP_NSUB])
+        n_ctrl = int(sim_p[SP_NCTRL])
+        n_delay = int(sim_p[SP_DELAY])
+        psi_d = ep[EP_PSI_D]
+        return loop(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p,
+                    wind_p, sim_p, ep, ap, O, record, outs, Tc, dt, n_sub, n_ctrl, n_delay,
+                    psi_d)
+
+    return step
+
+
+@hot
+def _by_row(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p, wind_p,
+            sim_p, ep, ap, O, record, outs, Tc, dt, n_sub, n_ctrl, n_delay, psi_d):
+    """`env_step`'s rows, each through its stages and its plant in turn (the paper's plant: its
+    RK4 is too light for a group to pay, and the group's loop taken with groups of one cost it
+    ~660 instructions per step more)."""
+    ended = 0
+    for i in range(lo, hi):
+        if I[i, I_SKIP] != 0 or I[i, I_DONE] != 0:
+            continue
+        status, x, cmd, wind = _before_plant(plant_key, act_key, i, A, S, I, plant_p,
+                                             wind_p, sim_p, ep, ap, record, outs, Tc,
+                                             n_delay)
+        if status != STATUS_COMPLETED:
+            ended += 1
+            continue
+        x = advance(plant_key, I[i, I_K], x, cmd, wind, plant_p, sim_p)
+        _store_state(x, S[i])
+        ended += _after_plant(plant_key, i, x, S, I, plant_p, waypoints, knots, psi_d,
+                              sensor_p, wind_p, sim_p, ep, O, record, outs, Tc, n_ctrl)
+    return ended
+
+
+@hot
+def _in_groups(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p,
+               wind_p, sim_p, ep, ap, O, record, outs, Tc, dt, n_sub, n_ctrl, n_delay, psi_d):
+    """`env_step`'s rows with the plants of up to ENV_GROUP rows at a time advanced together in
+    lanes (structure of arrays, column g: the g-th row of the group), as the batch engine
+    advances a lane group (a plant whose `env_lanes` is set: the rigid body)."""
+    ended = 0
     n_state = len(plant_state(plant_key, S[0, S_X:S_X + N_X_MAX])) if hi > lo else 0
     X = np.zeros((n_state, LANES))
     XN = np.zeros((n_state, LANES))
@@ -554,6 +586,34 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sen
             ended += _after_plant(plant_key, row, x, S, I, plant_p, waypoints, knots, psi_d,
                                   sensor_p, wind_p, sim_p, ep, O, record, outs, Tc, n_ctrl)
     return ended
+
+
+_STEP_BY_ROW = _step_of(_by_row)
+_STEP_IN_GROUPS = _step_of(_in_groups)
+
+
+def _plants_of_rows(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p,
+                    wind_p, sim_p, ep, ap, O, rec, record):
+    """`env_step` by `_in_groups` for a plant whose `env_lanes` is set, else by `_by_row`.
+
+    Compiled, the choice is made when typing (the overload below), so that only the loop the
+    plant takes is compiled. 0.7.4 branched on `plant_env_lanes` inside `env_step`: a constant
+    that numba's IR passes do not fold, so both loops were typed and lowered, each with its
+    own inlined copy of the rows' stages before and after the plant (`_before_plant`,
+    `_after_plant`), and LLVM then dropped the loop not taken. The overload is not inlined
+    (one call per `env_step`, not per row): inlined, it compiled no faster than 0.7.4's
+    branch (docs/envs.md, "Compile time", 0.7.5)."""
+    step = _STEP_IN_GROUPS if plant_env_lanes(plant_key) else _STEP_BY_ROW
+    return step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p, wind_p,
+                sim_p, ep, ap, O, rec, record)
+
+
+@overload(_plants_of_rows)
+def _ol_plants_of_rows(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p,
+                       wind_p, sim_p, ep, ap, O, rec, record):
+    if not isinstance(plant_key, types.StringLiteral):
+        return None
+    return _STEP_IN_GROUPS if plant_env_lanes(plant_key.literal_value) else _STEP_BY_ROW
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)

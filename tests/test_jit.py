@@ -96,19 +96,29 @@ def test_borrow_is_only_taken_of_the_functions_own_parameters():
 
     import quadctl
 
+    def own_nodes(fn):
+        """The nodes of `fn`'s body, not those of the functions defined inside it (each is
+        checked as a function of its own: e.g. `envs.kernel._step_of`'s `step`)."""
+        todo = list(fn.body)
+        while todo:
+            node = todo.pop()
+            yield node
+            if not isinstance(node, (ast.FunctionDef, ast.Lambda)):
+                todo.extend(ast.iter_child_nodes(node))
+
     root = Path(quadctl.__file__).parent
     checked = 0
     for path in sorted(root.rglob("*.py")):
         tree = ast.parse(path.read_text())
         for fn in [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)]:
-            calls = [n for n in ast.walk(fn) if isinstance(n, ast.Call)
+            calls = [n for n in own_nodes(fn) if isinstance(n, ast.Call)
                      and isinstance(n.func, ast.Name) and n.func.id == "borrow"]
             if not calls:
                 continue
             where = f"{path.relative_to(root)}:{fn.name}"
             params = {a.arg for a in fn.args.args}
             ok = set()
-            for node in ast.walk(fn):
+            for node in own_nodes(fn):
                 if (isinstance(node, ast.Assign) and isinstance(node.value, ast.Call)
                         and node.value in calls):
                     (target,) = node.targets

@@ -193,7 +193,8 @@ def plant_advance_lanes(key, t, X, XN, CMD, WIND, p, h, n):
 
 def plant_env_lanes(key):
     """Whether the vector environment advances this plant in lanes: its `env_lanes`, if it has
-    `advance_lanes`. Compiled, a constant."""
+    `advance_lanes`. Read when compiling (`quadctl.envs.kernel._plants_of_rows` picks the
+    environment step's loop with it), not from compiled code."""
     cls = _plant(key)
     return bool(cls.env_lanes and cls.advance_lanes is not None)
 
@@ -347,21 +348,6 @@ def _ol_advance_lanes(key, t, X, XN, CMD, WIND, p, h, n):
             for i in range(len(x)):
                 XN[i, lane] = x[i]
     return impl_by_lane
-
-
-@overload(plant_env_lanes)
-def _ol_env_lanes(key):
-    cls = _literal_plant(key)
-    if cls is None:
-        return None
-    if cls.env_lanes and cls.advance_lanes is not None:
-        def yes(key):
-            return True
-        return yes
-
-    def no(key):
-        return False
-    return no
 
 
 @overload(plant_config_lane)

@@ -20,25 +20,33 @@ from scipy import stats
 
 from quadctl._jit import ERROR_MODEL, LANES, borrow
 from quadctl.sensors.lanerng import (
-    FI, KI, KI_SIGNED, WI, ZIGGURAT_NOR_INV_R, ZIGGURAT_NOR_R, _u52_to_double, normal_scalar,
-    normals_block, normals_lanes, pcg_lanes, pcg_next64, pcg_next_double, pcg_restore, pcg_seeded,
+    FI, KI, KI_SIGNED, VECTOR_DRAWS, WI, ZIGGURAT_NOR_INV_R, ZIGGURAT_NOR_R, _negate_if,
+    _negate_if_py, _normals_by_lane, _normals_in_vectors, _pcg_step, _pcg_step_wide,
+    _pcg_step_wide_py, _u52_to_double, normal_scalar, normals_block, normals_lanes, pcg_lanes,
+    pcg_next64, pcg_next_double, pcg_restore, pcg_seeded,
 )
 
 SEEDS = [20260 + 7919 * lane for lane in range(LANES)]
 STEPS = 2000            # 2000 x 6 x 32 = 384k normals: ~100 tail draws, ~5000 wedge tests
 SENTINEL = -7.25
+# The ways `_run` draws a step's rows: row by row (`normals_lanes`), and the two compiled forms
+# of `normals_block`, of which `VECTOR_DRAWS` picks one for this CPU.
+ROWS, IN_VECTORS, BY_LANE = 0, 1, 2
+CHOSEN = IN_VECTORS if VECTOR_DRAWS else BY_LANE
 
 
 @njit(error_model=ERROR_MODEL)
-def _run(P, masks, rows, n, block):
-    """Draw `rows` normals per step for the lanes masks[s] (< n), by `normals_block` or row by
-    row by `normals_lanes`; E starts every step at SENTINEL. Returns E of every step."""
+def _run(P, masks, rows, n, form):
+    """Draw `rows` normals per step for the lanes masks[s] (< n), in the way `form` (ROWS,
+    IN_VECTORS, BY_LANE); E starts every step at SENTINEL. Returns E of every step."""
     E = np.empty((rows, LANES))
     out = np.empty((masks.shape[0], rows, LANES))
     for s in range(masks.shape[0]):
         E[:, :] = SENTINEL
-        if block:
-            normals_block(P, masks[s], E, rows, n)
+        if form == IN_VECTORS:
+            _normals_in_vectors(P, masks[s], E, rows, n)
+        elif form == BY_LANE:
+            _normals_by_lane(P, masks[s], E, rows, n)
         else:
             for i in range(rows):
                 normals_lanes(P, masks[s], E[i], n)
@@ -70,7 +78,8 @@ def _next_to_an_overload(P, active, E, out):
     out[1] = pcg_next_double(P, 1)
     out[2] = normal_scalar(P, 2)
     normals_lanes(P, active, E[0], LANES)
-    normals_block(P, active, E, 6, LANES)
+    _normals_in_vectors(P, active, E, 6, LANES)
+    _normals_by_lane(P, active, E, 6, LANES)
 
 
 def _walk(words, n):
@@ -114,11 +123,12 @@ def _walk(words, n):
     return np.array(out), counts
 
 
-@pytest.fixture(scope="module")
-def block_run():
-    """STEPS blocks of 6 normals in all 32 lanes, and each lane's numpy stream."""
+@pytest.fixture(scope="module", params=[IN_VECTORS, BY_LANE], ids=["in_vectors", "by_lane"])
+def block_run(request):
+    """STEPS blocks of 6 normals in all 32 lanes by each form of `normals_block`, and each
+    lane's numpy stream."""
     P = pcg_lanes([np.random.default_rng(s) for s in SEEDS])
-    out = _run(P, np.ones((STEPS, LANES), dtype=np.bool_), 6, LANES, True)
+    out = _run(P, np.ones((STEPS, LANES), dtype=np.bool_), 6, LANES, request.param)
     ref = np.stack([np.random.default_rng(s).standard_normal(STEPS * 6) for s in SEEDS], axis=1)
     return P, out, ref
 
@@ -176,11 +186,11 @@ def test_some_lanes_active_each_step_still_draw_their_own_streams():
     rng = np.random.default_rng(5)
     steps, n = 400, 29                          # lanes 29..31 never draw
     masks = rng.random((steps, LANES)) < 0.6
-    for block in (True, False):
+    for form in (ROWS, IN_VECTORS, BY_LANE):
         gens = [np.random.default_rng(s) for s in SEEDS]
         P = pcg_lanes(gens)
         P0 = P.copy()
-        out = _run(P, masks, 6, n, block)
+        out = _run(P, masks, 6, n, form)
         for lane in range(LANES):
             on = masks[:, lane] & (lane < n)
             k = int(on.sum()) * 6
@@ -199,7 +209,7 @@ def test_restore_leaves_each_generator_where_numpy_would():
         ref.integers(0, 2 ** 32, dtype=np.uint32)
     masks = np.random.default_rng(9).random((300, LANES)) < 0.5
     P = pcg_lanes(gens)
-    _run(P, masks, 6, len(gens), True)
+    _run(P, masks, 6, len(gens), CHOSEN)
     pcg_restore(gens, P)
     for lane, (g, ref) in enumerate(zip(gens, refs)):
         ref.standard_normal(int(masks[:, lane].sum()) * 6)
@@ -214,7 +224,7 @@ def test_state_updates_survive_inlining_next_to_an_overload():
     gens = [np.random.default_rng(s) for s in SEEDS]
     P = pcg_lanes(gens)
     E, out = np.zeros((6, LANES)), np.zeros(3)
-    for _ in range(30):                          # 30 x 7 normals a lane: rejections included
+    for _ in range(30):                          # 30 x 13 normals a lane: rejections included
         _next_to_an_overload(P, np.ones(LANES, dtype=np.bool_), E, out)
     pcg_restore(gens, P)
     for lane, (g, seed) in enumerate(zip(gens, SEEDS)):
@@ -222,7 +232,7 @@ def test_state_updates_survive_inlining_next_to_an_overload():
         for _ in range(30):                      # lanes 0 and 1 take a word, lane 2 a normal
             if lane < 2:
                 ref.bit_generator.random_raw(1)
-            ref.standard_normal(8 if lane == 2 else 7)
+            ref.standard_normal(14 if lane == 2 else 13)
         assert g.bit_generator.state == ref.bit_generator.state, lane
 
 
@@ -327,12 +337,14 @@ def test_normals_are_standard_normal(block_run):
 @pytest.mark.skipif(numba.config.DISABLE_JIT, reason="pure Python: nothing is compiled")
 def test_compiled_equals_the_same_code_uncompiled():
     """The compiled kernels against their own source run as plain Python (NUMBA_DISABLE_JIT=1):
-    a short masked run whose draws take the wedge and the tail paths."""
+    a short masked run whose draws take the wedge and the tail paths, both forms of
+    `normals_block` in turn, step by step."""
     steps = 40
     code = textwrap.dedent(f"""
         import sys
         import numpy as np
-        from quadctl.sensors.lanerng import normals_block, normal_scalar, pcg_lanes, pcg_seeded
+        from quadctl.sensors.lanerng import (
+            _normals_by_lane, _normals_in_vectors, normal_scalar, pcg_lanes, pcg_seeded)
         seeds = {SEEDS!r}
         masks = np.random.default_rng(3).random(({steps}, 32)) < 0.9
         with np.errstate(over="ignore"):
@@ -345,7 +357,7 @@ def test_compiled_equals_the_same_code_uncompiled():
         vals = []
         with np.errstate(over="ignore"):
             for s in range({steps}):
-                normals_block(P, masks[s], E, 6, 32)
+                (_normals_in_vectors if s % 2 else _normals_by_lane)(P, masks[s], E, 6, 32)
                 vals.extend(E.reshape(-1).tolist())
             vals.extend(normal_scalar(P, 5) for _ in range(200))
         sys.stdout.write(" ".join(float(v).hex() for v in vals) + " ")
@@ -365,7 +377,7 @@ def test_compiled_equals_the_same_code_uncompiled():
     E = np.zeros((6, LANES))
     vals = []
     for s in range(steps):
-        normals_block(P, masks[s], E, 6, LANES)
+        (_normals_in_vectors if s % 2 else _normals_by_lane)(P, masks[s], E, 6, LANES)
         vals.extend(E.reshape(-1).tolist())
     vals.extend(normal_scalar(P, 5) for _ in range(200))
     np.testing.assert_array_equal(np.array(vals), py_vals)
@@ -378,6 +390,69 @@ def test_compiled_equals_the_same_code_uncompiled():
         tails += counts["tail"]
         wedges += counts["wedge_accept"] + counts["wedge_reject"]
     assert tails >= 1 and wedges >= 50, (tails, wedges)
+
+
+@njit(error_model=ERROR_MODEL)
+def _steps_both_ways(s, inc, out):
+    for i in range(s.shape[0]):
+        a = _pcg_step(s[i, 0], s[i, 1], inc[i, 0], inc[i, 1])
+        b = _pcg_step_wide(s[i, 0], s[i, 1], inc[i, 0], inc[i, 1])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = a[0], a[1], b[0], b[1]
+
+
+def test_the_128_bit_step_is_the_step_from_32_bit_halves():
+    """`_pcg_step_wide` (128-bit integers, for scalar code) against `_pcg_step` (32-bit halves,
+    for vector code), compiled, and against Python's integers, on random states and on the
+    words where carries and the wrap-around at 2^128 happen."""
+    rng = np.random.default_rng(17)
+    top = np.uint64(2 ** 64 - 1)
+    edges = np.array([[0, 0], [0, top], [top, top], [top, 0], [1, top], [top, 1]],
+                     dtype=np.uint64)
+    s = np.concatenate([edges, rng.integers(0, 2 ** 64, (20_000, 2), dtype=np.uint64)])
+    inc = np.concatenate([edges[::-1], rng.integers(0, 2 ** 64, (20_000, 2), dtype=np.uint64)])
+    out = np.zeros((len(s), 4), dtype=np.uint64)
+    _steps_both_ways(s, inc, out)
+    np.testing.assert_array_equal(out[:, :2], out[:, 2:])
+    mult = 0x2360ED051FC65DA44385DF649FCCF645
+    for i in list(range(len(edges))) + [100, 5000, 19_999]:
+        v = (((int(s[i, 0]) << 64) | int(s[i, 1])) * mult
+             + ((int(inc[i, 0]) << 64) | int(inc[i, 1]))) % 2 ** 128
+        assert (int(out[i, 2]), int(out[i, 3])) == (v >> 64, v & (2 ** 64 - 1))
+        assert tuple(int(w) for w in _pcg_step_wide_py(*s[i], *inc[i])) == (v >> 64,
+                                                                              v & (2 ** 64 - 1))
+
+
+def test_negation_by_the_sign_bit_is_negation():
+    @njit(error_model=ERROR_MODEL)
+    def negate(x, sign, out):
+        for i in range(x.size):
+            out[i] = _negate_if(x[i], sign[i])
+
+    x = np.concatenate([[0.0, -0.0, 1.0, -2.5, np.inf, -np.inf, 5e-324, 1.7976931348623157e308],
+                        np.random.default_rng(4).standard_normal(10_000)])
+    for sign in (np.zeros(x.size, dtype=np.uint64), np.ones(x.size, dtype=np.uint64)):
+        out = np.empty_like(x)
+        negate(x, sign, out)
+        ref = np.array([_negate_if_py(v, w) for v, w in zip(x, sign)])
+        np.testing.assert_array_equal(out.view(np.uint64), ref.view(np.uint64))
+        np.testing.assert_array_equal(ref.view(np.uint64), (-x if sign[0] else x).view(np.uint64))
+
+
+@pytest.mark.parametrize("env, vector", [
+    ({"NUMBA_CPU_NAME": "generic"}, False),
+    ({"NUMBA_CPU_NAME": "znver1", "NUMBA_CPU_FEATURES": "+64bit,+avx,+avx2,+fma,-avx512f"}, False),
+    ({"NUMBA_CPU_NAME": "icelake-server", "NUMBA_CPU_FEATURES": "+64bit,+avx2,+avx512f"}, True),
+])
+def test_the_form_drawn_follows_the_compile_target(env, vector):
+    """`normals_block` draws in vectors exactly when numba compiles for AVX-512."""
+    code = ("from quadctl.sensors import lanerng as r; "
+            "print(r.VECTOR_DRAWS, r.normals_block is r._normals_in_vectors)")
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CPU")}
+    res = subprocess.run([sys.executable, "-c", code], env={**clean, **env},
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == [str(vector), str(vector)]
+    assert normals_block is (_normals_in_vectors if VECTOR_DRAWS else _normals_by_lane)
 
 
 def test_the_52_bit_word_to_double_is_the_exact_conversion():

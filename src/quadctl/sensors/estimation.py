@@ -139,19 +139,35 @@ def measure_row(x, e, p, s, y, row, first):
     """`measure` on a row (`quadctl._jit`) of the rate estimator's state s and of the
     measurement y: the true configuration x and the noise e (6) as tuples, so that the lane
     loop shares the equations. Branch-free (each rate mode's result is selected), so that the
-    lane loop vectorises; with true rates the estimator's state is left as it was."""
-    true_rates = int(p[SP_MODE]) == RATES_TRUE
-    for i in range(6):
-        yi = x[i] + e[i]
-        put(y, row, i, yi)
-        si = get(s, row, i)
-        vi = get(s, row, 6 + i)
-        v = 0.0 if first else p[SP_A] * (yi - si) + p[SP_B] * vi
-        lim = p[SP_VMAX] if i < 3 else p[SP_WMAX]
-        v = lim if v > lim else (-lim if v < -lim else v)
-        put(s, row, i, si if true_rates else yi)
-        put(s, row, 6 + i, vi if true_rates else v)
-        put(y, row, 6 + i, x[6 + i] if true_rates else v)
+    lane loop vectorises; with true rates the estimator's state is left as it was.
+
+    One call per axis with constant indices, not a loop over i: x[i] and e[i] with i a loop
+    variable index a tuple, which numba compiles to a `switch` on i that LLVM's vectoriser
+    refuses (with the float-to-int conversion of the mode, compared as a float instead, this
+    kept the lane loop scalar on AVX2 CPUs until 0.7.6: 17 -> 10 ns per lane on Zen 1)."""
+    true_rates = p[SP_MODE] == float(RATES_TRUE)
+    _measure_axis(x[0], x[6], e[0], p[SP_VMAX], 0, p, s, y, row, first, true_rates)
+    _measure_axis(x[1], x[7], e[1], p[SP_VMAX], 1, p, s, y, row, first, true_rates)
+    _measure_axis(x[2], x[8], e[2], p[SP_VMAX], 2, p, s, y, row, first, true_rates)
+    _measure_axis(x[3], x[9], e[3], p[SP_WMAX], 3, p, s, y, row, first, true_rates)
+    _measure_axis(x[4], x[10], e[4], p[SP_WMAX], 4, p, s, y, row, first, true_rates)
+    _measure_axis(x[5], x[11], e[5], p[SP_WMAX], 5, p, s, y, row, first, true_rates)
+
+
+@hot
+def _measure_axis(xi, x_rate, ei, lim, i, p, s, y, row, first, true_rates):
+    """Axis i (0-5) of `measure_row`: the measured coordinate y_i = x_i + E_i (eq. (41)), the
+    rate filter's new estimate (SPEC section 5) clipped at +-lim, and the rate y_{6+i} the
+    controller reads (the true rate x_rate, or the estimate)."""
+    yi = xi + ei
+    put(y, row, i, yi)
+    si = get(s, row, i)
+    vi = get(s, row, 6 + i)
+    v = 0.0 if first else p[SP_A] * (yi - si) + p[SP_B] * vi
+    v = lim if v > lim else (-lim if v < -lim else v)
+    put(s, row, i, si if true_rates else yi)
+    put(s, row, 6 + i, vi if true_rates else v)
+    put(y, row, 6 + i, x_rate if true_rates else v)
 
 
 @hot

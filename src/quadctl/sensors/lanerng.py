@@ -36,6 +36,12 @@ the passes has one) then finish their draw in scalar code (`normal_scalar`'s rej
 from the state after that first word, as numpy continues, before the next pass. The tables
 and constants are numpy's, as numba ships them (``numba.np.random._constants``, copied there
 from numpy's ``ziggurat_constants.h``).
+
+That vector loop is SIMD code only where LLVM takes the table lookups as gathers (AVX-512 CPUs);
+elsewhere (AMD Zen 1-3, Intel Haswell, whose gathers are slow) it compiles to scalar code, and
+`normals_block` then draws lane by lane instead: each lane's state in registers for all its rows,
+stepped by 128-bit integer arithmetic, about half the instructions and time of the scalar form
+of the vector loop (`VECTOR_DRAWS`; 0.7.6). The bits are the same either way.
 """
 
 from __future__ import annotations
@@ -43,6 +49,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import llvmlite.binding as llvm_binding
 import numba
 import numpy as np
 from llvmlite import ir
@@ -268,6 +275,71 @@ def _u52_to_double_ir(typingctx, v):
 _u52_to_double = _u52_to_double_py if numba.config.DISABLE_JIT else _u52_to_double_ir
 
 
+def _negate_if_py(x, sign):
+    return -x if sign else x
+
+
+@intrinsic
+def _negate_if_ir(typingctx, x, sign):
+    """-x if the integer `sign` (0 or 1) is 1, else x: the double's sign bit flipped by an
+    integer xor with sign << 63, which is what negation is in IEEE 754 (the same bits as
+    ``-x if sign else x``, zeros included). Neither a select nor a branch: in a loop that stays
+    scalar LLVM made the select a branch on the word's random sign bit, mispredicted every
+    other draw, ~10 ns a normal on the Zen 1 machine of 0.7.6."""
+    if not (isinstance(x, types.Float) and isinstance(sign, types.Integer)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        i64 = ir.IntType(64)
+        bits = builder.bitcast(args[0], i64)
+        flip = builder.shl(context.cast(builder, args[1], sig.args[1], types.uint64),
+                           ir.Constant(i64, 63))
+        return builder.bitcast(builder.xor(bits, flip), ir.DoubleType())
+
+    return types.float64(types.float64, sign), codegen
+
+
+_negate_if = _negate_if_py if numba.config.DISABLE_JIT else _negate_if_ir
+
+
+_MULT_128 = (int(_MULT_HI) << 64) | int(_MULT_LO)
+
+
+def _pcg_step_wide_py(hi, lo, inc_hi, inc_lo):
+    s = ((int(hi) << 64) | int(lo)) * _MULT_128 + ((int(inc_hi) << 64) | int(inc_lo))
+    return np.uint64((s >> 64) & 0xFFFFFFFFFFFFFFFF), np.uint64(s & 0xFFFFFFFFFFFFFFFF)
+
+
+@intrinsic
+def _pcg_step_wide_ir(typingctx, hi, lo, inc_hi, inc_lo):
+    """`_pcg_step` on 128-bit integers: (hi, lo) MULT + (inc_hi, inc_lo) mod 2^128, which x86-64
+    computes with one widening multiply, two 64-bit multiplies and an add with carry, where the
+    32-bit halves take four multiplies and a dozen shifts, masks and adds. For scalar code
+    only: LLVM does not vectorise 128-bit arithmetic, so the vector pass keeps `_pcg_step`."""
+    if not all(isinstance(a, types.Integer) for a in (hi, lo, inc_hi, inc_lo)):
+        return None
+    sig = types.UniTuple(types.uint64, 2)(types.uint64, types.uint64, types.uint64,
+                                          types.uint64)
+
+    def codegen(context, builder, sig, args):
+        i64, i128 = ir.IntType(64), ir.IntType(128)
+        shift = ir.Constant(i128, 64)
+
+        def wide(h, l):
+            return builder.or_(builder.shl(builder.zext(h, i128), shift), builder.zext(l, i128))
+
+        s = builder.add(builder.mul(wide(args[0], args[1]), ir.Constant(i128, _MULT_128)),
+                        wide(args[2], args[3]))
+        return context.make_tuple(builder, sig.return_type,
+                                  [builder.trunc(builder.lshr(s, shift), i64),
+                                   builder.trunc(s, i64)])
+
+    return sig, codegen
+
+
+_pcg_step_wide = _pcg_step_wide_py if numba.config.DISABLE_JIT else _pcg_step_wide_ir
+
+
 # --- Compiled: PCG64 --------------------------------------------------------------------------
 
 @hot
@@ -401,8 +473,8 @@ def _pcg_output(hi, lo):
 def _next64(ps, lane):
     """The next 64-bit word of lane `lane` (numpy's ``next_uint64``): step, then output; ps is
     the flat view of the lane state array, advanced in place."""
-    hi, lo = _pcg_step(ps[at(PCG_STATE_HI, lane)], ps[at(PCG_STATE_LO, lane)],
-                       ps[at(PCG_INC_HI, lane)], ps[at(PCG_INC_LO, lane)])
+    hi, lo = _pcg_step_wide(ps[at(PCG_STATE_HI, lane)], ps[at(PCG_STATE_LO, lane)],
+                            ps[at(PCG_INC_HI, lane)], ps[at(PCG_INC_LO, lane)])
     ps[at(PCG_STATE_HI, lane)] = hi
     ps[at(PCG_STATE_LO, lane)] = lo
     return _pcg_output(hi, lo)
@@ -418,12 +490,11 @@ def _next_double(ps, lane):
 @hot
 def _zig_first(r):
     """The ziggurat's common case from the word r: (x, accepted, idx, rabs), x = +-rabs wi[idx]
-    and accepted = rabs < ki[idx]. Branch-free (the sign is a select)."""
+    and accepted = rabs < ki[idx]. Branch-free (the sign is a bit flipped: `_negate_if`)."""
     idx = np.int64(r & _LOW8)
     sign = (r >> _U8) & _U1
     rabs = (r >> _U9) & _MANTISSA
-    x = _u52_to_double(rabs) * WI[idx]
-    x = -x if sign != _U0 else x
+    x = _negate_if(_u52_to_double(rabs) * WI[idx], sign)
     return x, np.int64(rabs) < KI_SIGNED[idx], idx, rabs
 
 
@@ -565,16 +636,35 @@ def normals_lanes(P, active, out, n):
         _finish_row(ps, out, 0, rejected)
 
 
-@hot
-def normals_block(P, active, E, rows, n):
-    """E[i, l] for i < rows: `rows` standard normals of each active lane l < n, in the order of
-    lane l's stream (E[0, l] first); the same as `rows` calls of `normals_lanes`, row by row.
+def _vector_draws() -> bool:
+    """Whether `normals_block` takes its vector pass (`_normals_in_vectors`): when the code is
+    compiled for a CPU with AVX-512, else it draws lane by lane (`_normals_by_lane`).
 
-    P is the lane state array (4, LANES) uint64 (C order, from `pcg_lanes`), advanced in place;
-    active is (LANES,) bool; E is (m, LANES) float64 in C order, m >= rows (the engine's
-    (6, LANES) noise block, which it then scales by the standard deviations; rows beyond m are
-    not drawn); n <= LANES. Inactive lanes' states and columns of E are left as they were.
-    """
+    The vector pass is SIMD code only where LLVM's cost model takes the ziggurat's table
+    lookups as gathers, which it does for AVX-512 CPUs (Intel Rocket Lake: 2.2 ns a normal) and
+    not for those whose gathers are slow (AMD Zen 1-3, Intel Haswell): there it compiles to
+    scalar code that still pays for the vector form (the LCG from 32-bit halves, a state
+    store and an output select per lane and row), 77 instructions a normal against 42 drawn
+    lane by lane (0.7.6, Zen 1: 15.7 against 6-8 ns). The target is numba's: its
+    NUMBA_CPU_FEATURES if set (as `quadctl._jit` sets it on AVX-512 hosts), else the host's
+    unless NUMBA_CPU_NAME names another CPU. Both forms give the same bits, so the choice
+    changes no result; numba's cache is keyed by the same target."""
+    features = numba.config.CPU_FEATURES
+    if features is None:
+        if numba.config.CPU_NAME:
+            return False
+        features = llvm_binding.get_host_cpu_features().flatten()
+    return "+avx512f" in features.split(",")
+
+
+VECTOR_DRAWS = _vector_draws()
+"""The form `normals_block` takes on this process's compile target (see `_vector_draws`)."""
+
+
+@hot
+def _normals_in_vectors(P, active, E, rows, n):
+    """`normals_block` by vector passes: for each of the rows, one SIMD loop over the lanes
+    (`_draw_row`), then the scalar pass of the lanes it did not accept (`_finish_row`)."""
     ps = flat(P)
     es = flat(E)
     n = min(n, LANES)
@@ -582,3 +672,48 @@ def normals_block(P, active, E, rows, n):
         rejected = _draw_row(ps, active, es, i, n)
         if rejected != _U0:
             _finish_row(ps, es, i, rejected)
+
+
+@hot
+def _normals_by_lane(P, active, E, rows, n):
+    """`normals_block` lane by lane, for CPUs where the vector pass stays scalar code: each
+    active lane's state is loaded once, steps by 128-bit arithmetic (`_pcg_step_wide`) and
+    draws its rows in registers, and a word the ziggurat's first test does not accept is
+    finished where it occurs (`_normal_rejected`, from the state stored after that word). The
+    draws of a lane are those of the vector passes in the same order, so the same bits."""
+    ps = flat(P)
+    es = flat(E)
+    n = min(n, LANES)
+    rows = min(rows, E.shape[0])
+    for l in range(n):
+        if not active[l]:
+            continue
+        hi = ps[at(PCG_STATE_HI, l)]
+        lo = ps[at(PCG_STATE_LO, l)]
+        inc_hi = ps[at(PCG_INC_HI, l)]
+        inc_lo = ps[at(PCG_INC_LO, l)]
+        for i in range(rows):
+            hi, lo = _pcg_step_wide(hi, lo, inc_hi, inc_lo)
+            x, accepted, idx, rabs = _zig_first(_pcg_output(hi, lo))
+            if not accepted:
+                ps[at(PCG_STATE_HI, l)] = hi
+                ps[at(PCG_STATE_LO, l)] = lo
+                x = _normal_rejected(ps, l)
+                hi = ps[at(PCG_STATE_HI, l)]
+                lo = ps[at(PCG_STATE_LO, l)]
+            es[at(i, l)] = x
+        ps[at(PCG_STATE_HI, l)] = hi
+        ps[at(PCG_STATE_LO, l)] = lo
+
+
+normals_block = _normals_in_vectors if VECTOR_DRAWS else _normals_by_lane
+"""E[i, l] for i < rows: `rows` standard normals of each active lane l < n, in the order of
+lane l's stream (E[0, l] first); the same as `rows` calls of `normals_lanes`, row by row.
+
+P is the lane state array (4, LANES) uint64 (C order, from `pcg_lanes`), advanced in place;
+active is (LANES,) bool; E is (m, LANES) float64 in C order, m >= rows (the engine's (6, LANES)
+noise block, which it then scales by the standard deviations; rows beyond m are not drawn);
+n <= LANES. Inactive lanes' states and columns of E are left as they were.
+
+One of two compiled forms with the same bits, chosen for the compile target (`VECTOR_DRAWS`):
+`_normals_in_vectors` on AVX-512 CPUs, `_normals_by_lane` elsewhere."""

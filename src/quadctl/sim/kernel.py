@@ -28,6 +28,7 @@ from numba import njit, types
 from numba.extending import overload
 
 from quadctl._jit import ERROR_MODEL, borrow, get, hot, put, single
+from quadctl._vecmath import vmax
 
 from quadctl.control.interface import N_Y, KernelKey
 from quadctl.control.registry import controller_for_key
@@ -199,11 +200,13 @@ def observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p, rng, s_
 def terminate(c, r, sim_p):
     """The termination check of a row on the true configuration c (12) and the reference r:
     STATUS_COMPLETED to go on, else why the run ends (non-finite state, |phi| or |theta| at
-    90 deg, position error beyond sim_p[SP_POSLIM]). Branch-free enough for a lane loop."""
-    finite = True
-    for i in range(12):
-        if not math.isfinite(c[i]):
-            finite = False
+    90 deg, position error beyond sim_p[SP_POSLIM]). Branch-free enough for a lane loop: the
+    twelve finiteness tests and-ed at constant indices (a loop over the tuple's entries would be
+    a `switch` on the index, which LLVM's vectoriser refuses; 0.7.6)."""
+    finite = (math.isfinite(c[0]) & math.isfinite(c[1]) & math.isfinite(c[2])
+              & math.isfinite(c[3]) & math.isfinite(c[4]) & math.isfinite(c[5])
+              & math.isfinite(c[6]) & math.isfinite(c[7]) & math.isfinite(c[8])
+              & math.isfinite(c[9]) & math.isfinite(c[10]) & math.isfinite(c[11]))
     status = STATUS_COMPLETED
     if not finite:
         status = STATUS_NONFINITE_STATE
@@ -295,7 +298,7 @@ def update_metrics(m, row, k, c, r, ur, f_max, saturated, gr_err, sim_p):
     put(m, row, M_ROWS, get(m, row, M_ROWS) + 1.0)
     min_z = get(m, row, M_MIN_Z)
     put(m, row, M_MIN_Z, c[2] if c[2] < min_z else min_z)
-    tilt = max(abs(c[3]), abs(c[4]))
+    tilt = vmax(abs(c[3]), abs(c[4]))      # the builtin's bits, as a select (not a call)
     max_tilt = get(m, row, M_MAX_TILT_5)
     put(m, row, M_MAX_TILT_5, tilt if (t >= sim_p[SP_TILT] - 1e-9 * Tc and tilt > max_tilt)
         else max_tilt)

@@ -1,12 +1,14 @@
 """The lane generator (`quadctl.sensors.lanerng`) against numba's and numpy's standard normals,
 in one process.
 
-Run: python benchmarks/lanerng.py [--steps N] [--repeats R]. Prints a markdown table and writes
-benchmarks/lanerng.json:
+Run: python benchmarks/lanerng.py [--steps N] [--repeats R] [--json PATH]. Prints a markdown
+table and writes benchmarks/lanerng.json (or PATH):
 
 - ns per normal per lane (CPU time of this process, best of R) for `normals_block` (the
-  engine's (6, LANES) noise block per control step) and for six `normals_lanes` calls per step,
-  at 32 active lanes (and at 8 and 16, and with half the lanes active);
+  engine's (6, LANES) noise block per control step, in the form `VECTOR_DRAWS` picks for this
+  CPU) and for six `normals_lanes` calls per step, at 32 active lanes (and at 8 and 16, and
+  with half the lanes active), and for each of its two forms (`_normals_in_vectors`, the
+  vector passes; `_normals_by_lane`, lane by lane, 0.7.6) at 32 lanes, all and half active;
 - the baselines: numba's ``rng.standard_normal()`` on each lane's own Generator in a compiled
   loop, the same through the sensor's `draw_sample` on each lane's column of E (how the lane
   engine draws its noise today), and numpy's bulk ``standard_normal(out=...)``;
@@ -36,7 +38,9 @@ from numba import njit
 from quadctl._jit import ERROR_MODEL, LANES, borrow
 from quadctl.sensors import SensorParams
 from quadctl.sensors.estimation import draw_sample
-from quadctl.sensors.lanerng import normals_block, normals_lanes, pcg_lanes
+from quadctl.sensors.lanerng import (
+    VECTOR_DRAWS, _normals_by_lane, _normals_in_vectors, normals_block, normals_lanes, pcg_lanes,
+)
 
 HERE = Path(__file__).resolve().parent
 ROWS = 6                        # normals per lane per control step (the measurement noise)
@@ -49,6 +53,18 @@ llvm.set_option("", "-pass-remarks-missed=loop-vectorize")
 def _block(P, active, E, steps, n):
     for _ in range(steps):
         normals_block(P, active, E, ROWS, n)
+
+
+@njit(error_model=ERROR_MODEL)
+def _in_vectors(P, active, E, steps, n):
+    for _ in range(steps):
+        _normals_in_vectors(P, active, E, ROWS, n)
+
+
+@njit(error_model=ERROR_MODEL)
+def _by_lane(P, active, E, steps, n):
+    for _ in range(steps):
+        _normals_by_lane(P, active, E, ROWS, n)
 
 
 @njit(error_model=ERROR_MODEL)
@@ -122,7 +138,11 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=20000, help="control steps per measurement")
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--json", default=str(HERE / "lanerng.json"))
     args = ap.parse_args()
+    if args.steps < 1 or args.repeats < 1:
+        raise SystemExit(f"lanerng: --steps and --repeats must be at least 1 "
+                         f"(got {args.steps}, {args.repeats})")
     steps, repeats = args.steps, args.repeats
     load_start = os.getloadavg()
 
@@ -131,7 +151,8 @@ def main():
     every = np.ones(LANES, dtype=np.bool_)
     remarks = {}
     first = {}
-    for name, fn in (("normals_block", _block), ("normals_lanes", _lanes)):
+    for name, fn in (("normals_block", _block), ("normals_lanes", _lanes),
+                     ("in_vectors", _in_vectors), ("by_lane", _by_lane)):
         P = pcg_lanes(_generators(LANES))
         remarks[name] = _compile_with_remarks(fn, P, every, E, 1, LANES)
         first[name] = E.copy()
@@ -157,10 +178,13 @@ def main():
              ("engine_draw_sample", engine, LANES, every),
              ("normals_block", _block, 16, every), ("numba_rng", _numba_rng, 16, every),
              ("normals_block", _block, 8, every), ("numba_rng", _numba_rng, 8, every),
-             ("normals_block", _block, LANES, half), ("numba_rng", _numba_rng, LANES, half)]
+             ("normals_block", _block, LANES, half), ("numba_rng", _numba_rng, LANES, half),
+             ("in_vectors", _in_vectors, LANES, every), ("by_lane", _by_lane, LANES, every),
+             ("in_vectors", _in_vectors, LANES, half), ("by_lane", _by_lane, LANES, half)]
     rows = []
     for name, fn, n, active in cases:
-        state = (pcg_lanes(_generators(LANES)) if name.startswith("normals")
+        state = (pcg_lanes(_generators(LANES)) if name in ("normals_block", "normals_lanes",
+                                                           "in_vectors", "by_lane")
                  else _generators(LANES))
         draws = steps * ROWS * int(active[:n].sum())
         cpu = _best(lambda fn=fn, state=state, n=n, active=active:
@@ -184,6 +208,7 @@ def main():
 
     vectorised = {name: {"llvm_remarks": remarks[name], **_asm_counts(fn)}
                   for name, fn in (("normals_block", _block), ("normals_lanes", _lanes),
+                                   ("in_vectors", _in_vectors), ("by_lane", _by_lane),
                                    ("numba_rng", _numba_rng),
                                    ("engine_draw_sample", _engine_rng))}
     res = {
@@ -191,11 +216,12 @@ def main():
                     "cores": os.cpu_count(), "numba": numba.__version__,
                     "numpy": np.__version__,
                     "cpu_features_512": "-prefer-256-bit" in (numba.config.CPU_FEATURES or ""),
-                    "load_start": load_start, "load_end": os.getloadavg()},
+                    "load_start": load_start, "load_end": os.getloadavg(),
+                    "vector_draws": VECTOR_DRAWS},
         "steps": steps, "rows": ROWS, "repeats": repeats, "timer": "time.process_time, best",
         "cases": rows, "numpy_bulk_ns_per_normal": bulk_ns, "vectorisation": vectorised,
     }
-    (HERE / "lanerng.json").write_text(json.dumps(res, indent=1))
+    Path(args.json).write_text(json.dumps(res, indent=1))
 
     print(f"{steps} steps x {ROWS} normals per lane; CPU ns per normal per lane, best of "
           f"{repeats}; load {load_start[0]:.2f} -> {res['machine']['load_end'][0]:.2f}\n")

@@ -40,8 +40,8 @@ from numpy's ``ziggurat_constants.h``).
 That vector loop is SIMD code only where LLVM takes the table lookups as gathers (AVX-512 CPUs);
 elsewhere (AMD Zen 1-3, Intel Haswell, whose gathers are slow) it compiles to scalar code, and
 `normals_block` then draws lane by lane instead: each lane's state in registers for all its rows,
-stepped by 128-bit integer arithmetic, about half the instructions and time of the scalar form
-of the vector loop (`VECTOR_DRAWS`; 0.7.6). The bits are the same either way.
+stepped by 128-bit integer arithmetic, with about half the instructions of the scalar form of
+the vector loop and 0.6 of its time (`VECTOR_DRAWS`; 0.7.6). The bits are the same either way.
 """
 
 from __future__ import annotations
@@ -285,7 +285,7 @@ def _negate_if_ir(typingctx, x, sign):
     integer xor with sign << 63, which is what negation is in IEEE 754 (the same bits as
     ``-x if sign else x``, zeros included). Neither a select nor a branch: in a loop that stays
     scalar LLVM made the select a branch on the word's random sign bit, mispredicted every
-    other draw, ~10 ns a normal on the Zen 1 machine of 0.7.6."""
+    other draw, 6-10 ns a normal on the Zen 1 machine of 0.7.6."""
     if not (isinstance(x, types.Float) and isinstance(sign, types.Integer)):
         return None
 
@@ -645,7 +645,8 @@ def _vector_draws() -> bool:
     not for those whose gathers are slow (AMD Zen 1-3, Intel Haswell): there it compiles to
     scalar code that still pays for the vector form (the LCG from 32-bit halves, a state
     store and an output select per lane and row), 77 instructions a normal against 42 drawn
-    lane by lane (0.7.6, Zen 1: 15.7 against 6-8 ns). The target is numba's: its
+    lane by lane (0.7.6, Zen 1; with the sign branch-free in both, 8.8 against 5.3 ns:
+    benchmarks/lanerng_0.7.6.json). The target is numba's: its
     NUMBA_CPU_FEATURES if set (as `quadctl._jit` sets it on AVX-512 hosts), else the host's
     unless NUMBA_CPU_NAME names another CPU. Both forms give the same bits, so the choice
     changes no result; numba's cache is keyed by the same target."""

@@ -143,6 +143,8 @@ def main():
     if args.steps < 1 or args.repeats < 1:
         raise SystemExit(f"lanerng: --steps and --repeats must be at least 1 "
                          f"(got {args.steps}, {args.repeats})")
+    if not Path(args.json).parent.is_dir():
+        raise SystemExit(f"lanerng: --json {args.json}: its folder does not exist")
     steps, repeats = args.steps, args.repeats
     load_start = os.getloadavg()
 

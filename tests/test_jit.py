@@ -1,5 +1,6 @@
 """quadctl._jit.borrow: the uncounted views the simulation loop works on alias the original
-memory, both ways, and only arrays and Generators can be borrowed."""
+memory, both ways, and only arrays and Generators can be borrowed. quadctl._jit.fixed_tuple:
+the first entries of an array as a tuple, the same values as numba's `to_fixed_tuple`."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ import numpy as np
 import pytest
 from numba import njit
 from numba.core.errors import TypingError
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from quadctl._jit import borrow
+from quadctl._jit import borrow, fixed_tuple
 
 
 @njit
@@ -131,3 +133,48 @@ def test_borrow_is_only_taken_of_the_functions_own_parameters():
             assert "hot" not in decorators, f"{where}: inlined, its caller's arrays unknown"
             checked += len(calls)
     assert checked >= 20      # the simulation loop borrows all its arrays
+
+
+@njit
+def _tuples(a):
+    return fixed_tuple(a, 1), fixed_tuple(a, 12), fixed_tuple(a, 52)
+
+
+@njit
+def _numbas_tuples(a):
+    return to_fixed_tuple(a, 1), to_fixed_tuple(a, 12), to_fixed_tuple(a, 52)
+
+
+def _bits(values):
+    """The 64 bits of each entry (NaN payloads and signed zeros told apart)."""
+    return np.ascontiguousarray(values).view(np.int64)
+
+
+@pytest.mark.parametrize("kind", ["float", "int", "strided", "reversed"])
+def test_fixed_tuple_is_the_arrays_first_entries(kind):
+    """The tuple the engine reads its parameters from: entries 0..n-1, strided views and
+    integer arrays included, bit for bit, and the bits numba's `to_fixed_tuple` gives (the
+    loop it replaces, 0.7.7)."""
+    rng = np.random.default_rng(3)
+    base = rng.standard_normal(120) * 10.0 ** rng.integers(-300, 300, 120)
+    base[[5, 17, 40]] = [np.nan, -0.0, 5e-324]
+    a = {"float": base[:60], "int": rng.integers(-2**62, 2**62, 60),
+         "strided": base[::2], "reversed": base[::-1]}[kind]
+    got = _tuples(a)
+    assert [len(t) for t in got] == [1, 12, 52]
+    for t in got:
+        np.testing.assert_array_equal(_bits(np.array(t, dtype=a.dtype)), _bits(a[:len(t)]))
+    if not numba.config.DISABLE_JIT:
+        for mine, theirs in zip(got, _numbas_tuples(a)):
+            np.testing.assert_array_equal(_bits(np.array(mine, dtype=a.dtype)),
+                                          _bits(np.array(theirs, dtype=a.dtype)))
+
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="pure Python: any length is accepted")
+def test_fixed_tuple_needs_a_constant_length():
+    @njit
+    def bad(a, n):
+        return fixed_tuple(a, n)
+
+    with pytest.raises(TypingError):
+        bad(np.zeros(4), 2)

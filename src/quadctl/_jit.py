@@ -20,9 +20,8 @@ from pathlib import Path
 import llvmlite.binding as llvm_binding
 import numba
 from numba import njit, types
-from numba.core import cgutils, ir_utils
+from numba.core import cgutils, errors, ir_utils
 from numba.extending import intrinsic, overload
-from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from quadctl import _inline_copy
 
@@ -167,9 +166,41 @@ def _fixed_tuple_py(a, n):
     return tuple(a[:n])
 
 
+@intrinsic
+def _fixed_tuple_ir(typingctx, a, n):
+    """The first n entries of the 1-D array `a` as a tuple, n a literal: n loads at constant
+    indices, one tuple built from them in registers.
+
+    numba's `to_fixed_tuple` builds its tuple in a loop of `tuple_setitem` at a run-time index,
+    each of which copies the whole tuple through memory: O(n^2) moves, which LLVM unrolls away
+    only for the shortest tuples. Measured on Zen 1 (0.7.7): 66 ns for 12 entries, 169 ns for
+    the reference's 18 (once per control step of every controller's step), 711 ns for ASMC's 34
+    parameters and 1.8-2.0 us for the paper plant's 52 (once per plant step of a lane group:
+    the plant's lane loop took 145 ns per vehicle, 84 without it); this form takes 2 ns for
+    52. The same values (like `to_fixed_tuple`, no bounds check: `a` must have at least n
+    entries)."""
+    if not isinstance(n, types.IntegerLiteral):
+        raise errors.RequireLiteralValue("fixed_tuple: the length must be a constant")
+    if not (isinstance(a, types.Array) and a.ndim == 1):
+        return None
+    count = int(n.literal_value)
+    tuple_type = types.UniTuple(a.dtype, count)
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, value=args[0])
+        out = context.get_constant_undef(tuple_type)
+        for i in range(count):
+            ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary,
+                                           [context.get_constant(types.intp, i)])
+            out = builder.insert_value(out, builder.load(ptr), i)
+        return out
+
+    return tuple_type(a, n), codegen
+
+
 # fixed_tuple(a, N): the first N entries of array a as a tuple, N a compile-time constant (a
 # loop then knows they do not change while it stores into arrays a might alias).
-fixed_tuple = _fixed_tuple_py if numba.config.DISABLE_JIT else to_fixed_tuple
+fixed_tuple = _fixed_tuple_py if numba.config.DISABLE_JIT else _fixed_tuple_ir
 
 
 @hot

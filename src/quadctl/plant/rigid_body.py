@@ -44,7 +44,7 @@ from numba import njit, types
 from numba.extending import intrinsic
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
-from quadctl._jit import ERROR_MODEL, hot
+from quadctl._jit import ERROR_MODEL, fixed_tuple, hot
 from quadctl._params import Params
 from quadctl._vecmath import clip
 from quadctl.plant.model import ground_effect
@@ -86,6 +86,7 @@ RB_GE = 50        # 1.0 if the paper's ground effect (3) is on, else 0.0
 RB_A = 51         # ground-effect constant A of eq. (3) [m^3/s^2]
 RB_Z0 = 52        # ground-effect ceiling z0 [m]
 RB_ZCG = 53       # z_cg of eq. (3) [m]
+N_RB_FIELD = RB_ZCG + 1    # the entries `rb_derivative` reads (`rb_field_params`)
 RB_ALLOC = 54     # allocation (T, Mx, My, Mz) = ALLOC f, row-major 4x4: p[54:70]
 RB_MIX = 70       # its inverse f = MIX (T, Mx, My, Mz), row-major 4x4: p[70:86]
 RB_FMIN = 86      # rotor thrust range [k_eta w_min^2, k_eta w_max^2] [N]
@@ -690,13 +691,10 @@ def rb_rk4_step(x, w_cmd, wind, p, h):
 def rb_field_params(p):
     """Entries 0..RB_ZCG of the parameter vector p (all that `rb_derivative` reads) as a tuple,
     for `rb_rk4_step_lanes`: values a lane loop knows not to change (an array might alias the
-    states it stores), read once per call with constant indices (`quadctl._jit.fixed_tuple`
-    builds its tuple in a loop that copies it whole at each entry: ~5 us for 90 entries)."""
-    return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11],
-            p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19], p[20], p[21], p[22],
-            p[23], p[24], p[25], p[26], p[27], p[28], p[29], p[30], p[31], p[32], p[33],
-            p[34], p[35], p[36], p[37], p[38], p[39], p[40], p[41], p[42], p[43], p[44],
-            p[45], p[46], p[47], p[48], p[49], p[50], p[51], p[52], p[53])
+    states it stores), read once per call with constant indices (`quadctl._jit.fixed_tuple`;
+    until 0.7.7 written out entry by entry here, when numba's `to_fixed_tuple` took ~5 us for
+    such a tuple)."""
+    return fixed_tuple(p, N_RB_FIELD)
 
 
 @hot

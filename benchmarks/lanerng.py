@@ -74,6 +74,11 @@ def _lanes(P, active, E, steps, n):
             normals_lanes(P, active, E[i], n)
 
 
+# The kernels that draw from lane-generator states (`pcg_lanes`), by the name the JSON gives them.
+LANE_KERNELS = {"normals_block": _block, "normals_lanes": _lanes, "in_vectors": _in_vectors,
+                "by_lane": _by_lane}
+
+
 @njit(error_model=ERROR_MODEL)
 def _numba_rng(rngs, active, E, steps, n):
     """The baseline: each lane's own Generator, one ``standard_normal()`` call per draw."""
@@ -153,8 +158,7 @@ def main():
     every = np.ones(LANES, dtype=np.bool_)
     remarks = {}
     first = {}
-    for name, fn in (("normals_block", _block), ("normals_lanes", _lanes),
-                     ("in_vectors", _in_vectors), ("by_lane", _by_lane)):
+    for name, fn in LANE_KERNELS.items():
         P = pcg_lanes(_generators(LANES))
         remarks[name] = _compile_with_remarks(fn, P, every, E, 1, LANES)
         first[name] = E.copy()
@@ -185,8 +189,7 @@ def main():
              ("in_vectors", _in_vectors, LANES, half), ("by_lane", _by_lane, LANES, half)]
     rows = []
     for name, fn, n, active in cases:
-        state = (pcg_lanes(_generators(LANES)) if name in ("normals_block", "normals_lanes",
-                                                           "in_vectors", "by_lane")
+        state = (pcg_lanes(_generators(LANES)) if name in LANE_KERNELS
                  else _generators(LANES))
         draws = steps * ROWS * int(active[:n].sum())
         cpu = _best(lambda fn=fn, state=state, n=n, active=active:
@@ -209,9 +212,7 @@ def main():
         r["speedup_vs_numpy_bulk"] = bulk_ns / r["ns_per_normal"]
 
     vectorised = {name: {"llvm_remarks": remarks[name], **_asm_counts(fn)}
-                  for name, fn in (("normals_block", _block), ("normals_lanes", _lanes),
-                                   ("in_vectors", _in_vectors), ("by_lane", _by_lane),
-                                   ("numba_rng", _numba_rng),
+                  for name, fn in (*LANE_KERNELS.items(), ("numba_rng", _numba_rng),
                                    ("engine_draw_sample", _engine_rng))}
     res = {
         "machine": {"cpu": llvm.get_host_cpu_name(), "platform": platform.platform(),

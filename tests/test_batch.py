@@ -119,7 +119,7 @@ def test_an_error_in_one_run_stops_the_batch(monkeypatch):
     calls = []
 
     def fake_run_mission(*args):
-        seed = int(args[7][1, 0])   # the run's noise state (its PCG64's low word) identifies it
+        seed = int(args[7].integers(1 << 30))   # the run's Generator identifies the run
         calls.append(seed)
         time.sleep(0.01)
         if len(calls) == 3:

@@ -140,6 +140,21 @@ def test_measurement_noise_is_the_seeded_stream():
     np.testing.assert_allclose(E.std(axis=0), [0.05] * 3 + [0.01] * 3, rtol=0.05)
 
 
+def test_runs_without_wind_share_one_generator_that_nothing_draws_from():
+    """A run without wind gets the one placeholder wind Generator (`engine._NO_WIND`, 0.7.8)
+    instead of a new one: after windless runs, single and batched on threads, it is still
+    where ``default_rng(0)`` starts, so no run drew from it (and none could have taken another
+    run's draws)."""
+    from quadctl.sim import engine
+    from quadctl.sim.batch import run_batch
+
+    sc = quadctl.load_scenario("paper-asmc-noise", {"sim.duration": 0.5})
+    assert sc.wind.kind == "none"
+    quadctl.simulate(sc, seed=1)
+    run_batch(sc, range(6), threads=2, lanes=False)
+    assert engine._NO_WIND.bit_generator.state == np.random.default_rng(0).bit_generator.state
+
+
 # --- termination -----------------------------------------------------------------------------
 
 

@@ -247,6 +247,8 @@ def test_seeds_reproduce_episodes_and_random_starts(sc):
         return np.stack(out), info
 
     a, ia = run(seed=4)
+    # Without wind a row makes no wind Generator (0.7.8): none is kept, no address is set.
+    assert env._core.wind_rngs == [None] and not env._core.I[:, qe.kernel.I_WRNG:].any()
     b, ib = run(seed=4)
     c, _ = run(seed=5)
     assert np.array_equal(a, b) and not np.array_equal(a, c)

@@ -22,8 +22,8 @@ from quadctl._jit import ERROR_MODEL, LANES, borrow
 from quadctl.sensors.lanerng import (
     FI, KI, KI_SIGNED, VECTOR_DRAWS, WI, ZIGGURAT_NOR_INV_R, ZIGGURAT_NOR_R, _negate_if,
     _negate_if_py, _normals_by_lane, _normals_in_vectors, _pcg_step, _pcg_step_wide,
-    _pcg_step_wide_py, _u52_to_double, normal_scalar, normals_block, normals_lanes,
-    normals_stream, pcg_lanes, pcg_next64, pcg_next_double, pcg_restore, pcg_seeded,
+    _pcg_step_wide_py, _u52_to_double, normal_scalar, normals_block, normals_lanes, pcg_lanes,
+    pcg_next64, pcg_next_double, pcg_restore, pcg_seeded,
 )
 
 SEEDS = [20260 + 7919 * lane for lane in range(LANES)]
@@ -180,45 +180,6 @@ def test_blocks_are_each_lanes_numpy_stream_with_every_rejection_path(block_run)
     # and 2554 failed wedge tests.
     assert totals["tail"] >= 50 and totals["tail_retry"] >= 1, totals
     assert totals["wedge_accept"] >= 2000 and totals["wedge_reject"] >= 1500, totals
-
-
-@njit(error_model=ERROR_MODEL)
-def _streamed(P, steps, rows):
-    """`steps` calls of `normals_stream` of `rows` normals each (one run's noise, step by
-    step, as the scalar loop draws it), concatenated."""
-    out = np.empty(steps * rows)
-    buf = np.empty(rows)
-    for s in range(steps):
-        normals_stream(P, 0, buf, rows)
-        out[s * rows:(s + 1) * rows] = buf
-    return out
-
-
-def test_a_stream_is_its_numpy_stream_with_every_rejection_path():
-    """One run's noise in the scalar loop (0.7.8): six normals a step from lane 0 of
-    `pcg_seeded([seed])` are ``default_rng(seed).standard_normal()`` bit for bit, through the
-    ziggurat's tail and wedge paths (counted), and the state ends where the Generator's does;
-    the other lanes' columns are not touched."""
-    seed, steps = 4242, 64000                      # 384k normals
-    P = pcg_seeded([seed])
-    P[:, 1:] = np.uint64(12345)
-    got = _streamed(P, steps, 6)
-    g = np.random.default_rng(seed)
-    ref = g.standard_normal(steps * 6)
-    bad = np.flatnonzero(got != ref)
-    assert bad.size == 0, f"first mismatches (draw): {bad[:5].tolist()}"
-    np.testing.assert_array_equal(P[:, 0], pcg_lanes([g])[:, 0])
-    assert (P[:, 1:] == np.uint64(12345)).all()
-    words = np.random.default_rng(seed).bit_generator.random_raw(int(steps * 6 * 1.05))
-    _, counts = _walk(words, steps * 6)
-    assert counts["tail"] >= 50 and counts["wedge_reject"] >= 1000, counts
-    # The lane-by-lane form of the blocks draws the same stream (they share `_stream`).
-    E = np.zeros((6, LANES))
-    P1 = pcg_seeded([seed])
-    active = np.zeros(LANES, dtype=np.bool_)
-    active[0] = True
-    _normals_by_lane(P1, active, E, 6, LANES)
-    np.testing.assert_array_equal(E[:, 0], ref[:6])
 
 
 def test_some_lanes_active_each_step_still_draw_their_own_streams():

@@ -5,12 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from numba import njit
 from scipy import signal
 
 from quadctl.sensors import SensorParams, draw_noise, measure, sensor_init
-from quadctl.sensors.estimation import draw_sample
-from quadctl.sensors.lanerng import pcg_seeded
 
 T = 1e-3
 SIGMAS = np.array([0.05, 0.05, 0.05, 0.01, 0.01, 0.01])
@@ -54,40 +51,6 @@ def test_noise_statistics():
     assert np.all(np.abs(lag1) < 5 / np.sqrt(n))
     kurt = (E**4).mean(axis=0) / E.var(axis=0) ** 2
     assert np.all(np.abs(kurt - 3.0) < 5 * np.sqrt(96.0 / n))
-
-
-@njit
-def _samples(rng, p, n):
-    """n control steps of `draw_sample` in compiled code, from `rng` (a Generator or a lane
-    state array), into a row each; e starts every step at -1 (kept when nothing is drawn)."""
-    out = np.empty((n, 6))
-    e = np.empty(6)
-    for k in range(n):
-        e[:] = -1.0
-        draw_sample(rng, p, e)
-        out[k] = e
-    return out
-
-
-@pytest.mark.parametrize("sensor", [NOISY, SensorParams()], ids=["noisy", "noise-free"])
-def test_a_step_draws_the_seeded_stream_from_the_generator_or_its_state(sensor):
-    """`draw_sample` (the compiled loop's draw) from the run's Generator and from that
-    Generator's PCG64 state (`pcg_seeded([seed])`, what `quadctl.simulate` hands the loop since
-    0.7.8), compiled and called from Python, gives row by row the noise `draw_noise` draws in
-    bulk from ``default_rng(seed)``; without noise nothing is drawn (e keeps what it held)."""
-    n, seed = 3000, 77
-    p = sensor.to_array(T)
-    ref = draw_noise(np.random.default_rng(seed), n, sensor) if sensor.noisy else -np.ones((n, 6))
-    np.testing.assert_array_equal(_samples(np.random.default_rng(seed), p, n), ref)
-    P = pcg_seeded([seed])
-    np.testing.assert_array_equal(_samples(P, p, n), ref)
-    P, g = pcg_seeded([seed]), np.random.default_rng(seed)
-    for k in range(5):                          # draw_sample called from Python, both ways
-        a, b = -np.ones(6), -np.ones(6)
-        draw_sample(P, p, a)
-        draw_sample(g, p, b)
-        np.testing.assert_array_equal(a, ref[k])
-        np.testing.assert_array_equal(b, ref[k])
 
 
 def test_noise_is_reproducible_from_the_seed():

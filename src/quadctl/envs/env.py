@@ -17,10 +17,8 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from quadctl._jit import LANES
 from quadctl.envs import kernel as K
 from quadctl.envs.actions import EnvError, action_mode_class, vehicle_of
-from quadctl.sensors.lanerng import pcg_seeded
 from quadctl.sim import kernel as SK
 
 ENV_ID = "quadctl/Quadrotor-v0"
@@ -167,7 +165,6 @@ class _Core:
         self.start_default = self.start_bounds(reset_options or {}, allow_mask=False)[0]
         self.S = np.zeros((n, K.N_S))
         self.I = np.zeros((n, K.N_I), dtype=np.int64)
-        self.PCG = np.zeros((-(-n // LANES), 4, LANES), dtype=np.uint64)
         self.A = np.zeros((n, 4))
         self.O = np.zeros((n, K.N_OBS), dtype=np.float32)
         self.X0 = np.zeros((n, self.n_state))
@@ -176,12 +173,13 @@ class _Core:
         self.record = bool(record)
         width = K.record_width(ki.n_extra)
         self.rec = np.zeros((self.n_ctrl + 1 if record else 1, width))
+        self.rngs: list = [None] * n
         self.wind_rngs: list = [None] * n
         self.started = np.zeros(n, dtype=bool)
         self._plant_args = (ki.plant_p, ki.waypoints, ki.knots, ki.sensor_p, ki.wind_p, self.sim_p,
                             ep)
         self._reset = _fast(K.env_reset, (self.plant_key, 0, 0, self.X0, self.S, self.I,
-                                          self.PCG, *self._plant_args, self.O))
+                                          *self._plant_args, self.O))
         self._step = _fast(K.env_step, self.step_args(0, 0))
         self.args1 = self.step_args(0, 1)
         self.I[:, K.I_DONE] = DONE_UNSTARTED
@@ -189,12 +187,12 @@ class _Core:
 
     # -- the compiled calls
     def step_args(self, lo, hi):
-        return (self.plant_key, self.act_key, lo, hi, self.A, self.S, self.I, self.PCG,
-                *self._plant_args, self.ap, self.O, self.rec, self.record)
+        return (self.plant_key, self.act_key, lo, hi, self.A, self.S, self.I, *self._plant_args,
+                self.ap, self.O, self.rec, self.record)
 
     def step_rows(self, lo: int, hi: int) -> int:
         return self._step(self.plant_key, self.act_key, lo, hi, self.A, self.S, self.I,
-                          self.PCG, *self._plant_args, self.ap, self.O, self.rec, self.record)
+                          *self._plant_args, self.ap, self.O, self.rec, self.record)
 
     # -- starting episodes
     def start_bounds(self, options, *, allow_mask):
@@ -242,17 +240,19 @@ class _Core:
         from quadctl.sim.engine import wind_generator
 
         seed = int(seed)
-        # The wind's Generator only when there is wind (making one costs ~90 us, its addresses
-        # ~60 us more); without, its addresses stay zero and are never read (`draw_wind`).
+        rng = np.random.default_rng(seed)
+        # The wind's Generator only when there is wind (making one and reading its addresses
+        # cost ~150 us, 3/4 of a row's start, 0.7.8); without, its addresses stay zero and are
+        # never read (`kernel.draw_wind`, `env_reset` check the scenario's wind first).
         wind = wind_generator(seed) if self.sim_p[SK.SP_WIND] != 0.0 else None
         x0 = self.x0_nominal
         if np.any(bounds):
             offsets = np.random.default_rng(
                 np.random.SeedSequence(seed, spawn_key=(2,))).uniform(-1.0, 1.0, 12)
             x0 = x0 + offsets * bounds
-        # The noise stream of default_rng(seed), seeded in compiled code without the Generator.
-        self.PCG[i // LANES, :, i % LANES] = pcg_seeded([seed])[:, 0]
+        self.rngs[i] = rng
         self.wind_rngs[i] = wind
+        self.I[i, K.I_RNG:K.I_RNG + 5] = K.generator_pointers(rng)
         self.I[i, K.I_WRNG:K.I_WRNG + 5] = 0 if wind is None else K.generator_pointers(wind)
         self.x0[i] = x0
         self.X0[i] = self.scenario.plant.initial_state(x0)
@@ -267,7 +267,7 @@ class _Core:
         else:
             self.I[:, K.I_SKIP] = ~mask
         try:
-            bad = self._reset(self.plant_key, 0, self.n, self.X0, self.S, self.I, self.PCG,
+            bad = self._reset(self.plant_key, 0, self.n, self.X0, self.S, self.I,
                               *self._plant_args, self.O)
         finally:
             self.I[:, K.I_SKIP] = 0

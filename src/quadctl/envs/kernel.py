@@ -26,21 +26,17 @@ loop a plant takes is compiled (`_plants_of_rows`, 0.7.5).
 All the loop state of N environments lives in arrays owned by the Python object: one float64
 row per environment in `S` (layout ``S_*``: the plant state, the paper's 12-state, measurement,
 reference, sensor state, input, command, noise sample, metrics, wind state, action state, reward
-terms, the queue of a computation delay), one int64 row in `I` (``I_*``: step index, status,
-the pointers of its wind Generator) and one lane of the noise states `PCG`.
-`env_step(lo, hi, ...)` advances rows lo..hi-1 in
+terms, the queue of a computation delay) and one int64 row in `I` (``I_*``: step index, status,
+the pointers of its two random generators). `env_step(lo, hi, ...)` advances rows lo..hi-1 in
 one call, with the GIL released, so that threads can step disjoint ranges side by side
 (`quadctl.envs.vector`). The step is specialised at compile time on the plant's and the action
 mode's kernel keys (string literals), as the engine's loop is on the plant's and the
 controller's.
 
-The rows' measurement noise is drawn from the PCG64 state of each row's
-``np.random.default_rng(seed)``, kept in a lane state array (`PCG`, see `_noise_of`) and seeded
-without the Generator (`quadctl.sensors.lanerng.pcg_seeded`): numpy's algorithms, the same bits,
-a third of the time of numba's Generator methods (0.7.8). The wind's numpy Generators are handed
-to the compiled code by address (`generator_pointers`, rebuilt by `_generator`): numba's own
-Generator methods then draw from numpy's bit generator state in place, exactly as when a
-Generator object is passed (bit for bit the stream of its seed), without unboxing N Python
+The numpy Generators of the environments (measurement noise, wind) are handed to the compiled
+code by address (`generator_pointers`, rebuilt by `_generator`): numba's own Generator methods
+then draw from numpy's bit generator state in place, exactly as when a Generator object is
+passed (bit for bit the stream of ``np.random.default_rng(seed)``), without unboxing N Python
 objects per call. The Python side keeps each Generator alive while its pointers are in `I`.
 """
 
@@ -109,11 +105,9 @@ I_STATUS = 1      # kernel status of the episode's end (STATUS_*), 0 while it ru
 I_DONE = 2        # 0 running, 1 terminated, 2 truncated
 I_SKIP = 3        # 1: not stepped by this call (being reset by the vector env)
 I_ROWS = 4        # rows completed (as the kernel's `rows`)
-I_WRNG = 5        # pointers of the wind Generator (5)
-N_I = 10
-
-# The rows' measurement noise streams: row i's PCG64 state is lane i % LANES of the lane state
-# array PCG[i // LANES] (`quadctl.sensors.lanerng`; PCG is (ceil(N / LANES), 4, LANES) uint64).
+I_RNG = 5         # pointers of the noise Generator (5)
+I_WRNG = 10       # pointers of the wind Generator (5)
+N_I = 15
 
 DONE_RUNNING = 0
 DONE_TERMINATED = 1
@@ -202,13 +196,6 @@ def _generator(typingctx, state, next_u64, next_u32, next_dbl, bitgen):
 @hot
 def _rng_of(I, i, at):
     return _generator(I[i, at], I[i, at + 1], I[i, at + 2], I[i, at + 3], I[i, at + 4])
-
-
-@hot
-def _noise_of(PCG, i):
-    """Row i's measurement noise stream, as `quadctl.sensors.estimation.draw_sample` takes
-    it: (its lane state array, its lane)."""
-    return PCG[i // LANES], i % LANES
 
 
 # --- action modes: dispatch on the mode's kernel key ------------------------------------------
@@ -326,8 +313,8 @@ def _end(I, i, s, status, done, k, Tc, ep):
 # --- the compiled entry points ---------------------------------------------------------------
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
-def env_reset(plant_key, lo, hi, X0, S, I, PCG, plant_p, waypoints, knots, sensor_p, wind_p,
-              sim_p, ep, O):
+def env_reset(plant_key, lo, hi, X0, S, I, plant_p, waypoints, knots, sensor_p, wind_p, sim_p,
+              ep, O):
     """Start the episodes of rows lo..hi-1 whose I_SKIP is 0: the plant's initial state from
     X0 (row i: the plant's state array), the kernel's preamble (metrics, wind filter) and
     `observe` at k = 0 (noise drawn from the row's generator). Returns the first non-zero
@@ -335,7 +322,6 @@ def env_reset(plant_key, lo, hi, X0, S, I, PCG, plant_p, waypoints, knots, senso
     X0 = borrow(X0)
     S = borrow(S)
     I = borrow(I)
-    PCG = borrow(PCG)
     plant_p = borrow(plant_p)
     waypoints = borrow(waypoints)
     knots = borrow(knots)
@@ -370,7 +356,7 @@ def env_reset(plant_key, lo, hi, X0, S, I, PCG, plant_p, waypoints, knots, senso
             delay_init(s[S_DEL:S_DEL + 4 * N_DELAY_MAX], sim_p)
         x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
         status = observe(plant_key, 0, x, plant_p, waypoints, knots, ep[EP_PSI_D], sensor_p,
-                         _noise_of(PCG, i), s[S_SENS:S_SENS + N_SENSOR_STATE],
+                         _rng_of(I, i, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE],
                          s[S_E:S_E + 6], s[S_Y:S_Y + N_Y], s[S_R:S_R + N_REF], sim_p)
         _store_config(plant_config(plant_key, x, plant_p), s)
         if status != STATUS_COMPLETED:
@@ -423,7 +409,7 @@ def _apply_row(plant_key, k, x, s, cmd, wind, plant_p, sim_p, record, outs):
 
 
 @hot
-def _after_plant(plant_key, i, x, S, I, PCG, plant_p, waypoints, knots, psi_d, sensor_p, wind_p,
+def _after_plant(plant_key, i, x, S, I, plant_p, waypoints, knots, psi_d, sensor_p, wind_p,
                  sim_p, ep, O, record, outs, Tc, n_ctrl):
     """Row i after its plant has advanced to state x (stored in the row): control step k + 1's
     measurement, reference, reward and observation, and at the mission's last step its end.
@@ -434,7 +420,7 @@ def _after_plant(plant_key, i, x, S, I, PCG, plant_p, waypoints, knots, psi_d, s
     y = s[S_Y:S_Y + N_Y]
     r = s[S_R:S_R + N_REF]
     status = observe(plant_key, k, x, plant_p, waypoints, knots, psi_d, sensor_p,
-                     _noise_of(PCG, i), s[S_SENS:S_SENS + N_SENSOR_STATE], s[S_E:S_E + 6],
+                     _rng_of(I, i, I_RNG), s[S_SENS:S_SENS + N_SENSOR_STATE], s[S_E:S_E + 6],
                      y, r, sim_p)
     c = plant_config(plant_key, x, plant_p)
     _store_config(c, s)
@@ -460,8 +446,8 @@ def _after_plant(plant_key, i, x, S, I, PCG, plant_p, waypoints, knots, psi_d, s
 
 
 @njit(cache=True, nogil=True, error_model=ERROR_MODEL)
-def env_step(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots, sensor_p,
-             wind_p, sim_p, ep, ap, O, rec, record):
+def env_step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p, wind_p,
+             sim_p, ep, ap, O, rec, record):
     """One control period of the running episodes of rows lo..hi-1 (those with I_SKIP = 0 and
     I_DONE = 0), the actions in A (4 per row).
 
@@ -470,7 +456,7 @@ def env_step(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots
     divergence rules, 2 truncated at the mission's end). With `record`, row k of `rec` (column
     blocks REC_*) receives row k of the run, as the kernel's out_* arrays (one environment).
     """
-    return _plants_of_rows(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots,
+    return _plants_of_rows(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots,
                            sensor_p, wind_p, sim_p, ep, ap, O, rec, record)
 
 
@@ -482,12 +468,11 @@ def _step_of(loop):
     counts LLVM can no longer drop (measured: 3900 instructions per paper-plant step against
     3267)."""
 
-    def step(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots, sensor_p,
-             wind_p, sim_p, ep, ap, O, rec, record):
+    def step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p, wind_p,
+             sim_p, ep, ap, O, rec, record):
         A = borrow(A)
         S = borrow(S)
         I = borrow(I)
-        PCG = borrow(PCG)
         plant_p = borrow(plant_p)
         waypoints = borrow(waypoints)
         knots = borrow(knots)
@@ -512,16 +497,16 @@ def _step_of(loop):
         n_ctrl = int(sim_p[SP_NCTRL])
         n_delay = int(sim_p[SP_DELAY])
         psi_d = ep[EP_PSI_D]
-        return loop(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots,
-                    sensor_p, wind_p, sim_p, ep, ap, O, record, outs, Tc, dt, n_sub, n_ctrl,
-                    n_delay, psi_d)
+        return loop(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p,
+                    wind_p, sim_p, ep, ap, O, record, outs, Tc, dt, n_sub, n_ctrl, n_delay,
+                    psi_d)
 
     return step
 
 
 @hot
-def _by_row(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots, sensor_p,
-            wind_p, sim_p, ep, ap, O, record, outs, Tc, dt, n_sub, n_ctrl, n_delay, psi_d):
+def _by_row(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p, wind_p,
+            sim_p, ep, ap, O, record, outs, Tc, dt, n_sub, n_ctrl, n_delay, psi_d):
     """`env_step`'s rows, each through its stages and its plant in turn (the paper's plant: its
     RK4 is too light for a group to pay, and the group's loop taken with groups of one cost it
     ~660 instructions per step more)."""
@@ -537,13 +522,13 @@ def _by_row(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots,
             continue
         x = advance(plant_key, I[i, I_K], x, cmd, wind, plant_p, sim_p)
         _store_state(x, S[i])
-        ended += _after_plant(plant_key, i, x, S, I, PCG, plant_p, waypoints, knots, psi_d,
+        ended += _after_plant(plant_key, i, x, S, I, plant_p, waypoints, knots, psi_d,
                               sensor_p, wind_p, sim_p, ep, O, record, outs, Tc, n_ctrl)
     return ended
 
 
 @hot
-def _in_groups(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots, sensor_p,
+def _in_groups(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p,
                wind_p, sim_p, ep, ap, O, record, outs, Tc, dt, n_sub, n_ctrl, n_delay, psi_d):
     """`env_step`'s rows with the plants of up to ENV_GROUP rows at a time advanced together in
     lanes (structure of arrays, column g: the g-th row of the group), as the batch engine
@@ -598,9 +583,8 @@ def _in_groups(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, kno
             for q in range(n_state):
                 s[S_X + q] = X[q, lane]
             x = plant_state(plant_key, s[S_X:S_X + N_X_MAX])
-            ended += _after_plant(plant_key, row, x, S, I, PCG, plant_p, waypoints, knots,
-                                  psi_d, sensor_p, wind_p, sim_p, ep, O, record, outs, Tc,
-                                  n_ctrl)
+            ended += _after_plant(plant_key, row, x, S, I, plant_p, waypoints, knots, psi_d,
+                                  sensor_p, wind_p, sim_p, ep, O, record, outs, Tc, n_ctrl)
     return ended
 
 
@@ -608,8 +592,8 @@ _STEP_BY_ROW = _step_of(_by_row)
 _STEP_IN_GROUPS = _step_of(_in_groups)
 
 
-def _plants_of_rows(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots,
-                    sensor_p, wind_p, sim_p, ep, ap, O, rec, record):
+def _plants_of_rows(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p,
+                    wind_p, sim_p, ep, ap, O, rec, record):
     """`env_step` by `_in_groups` for a plant whose `env_lanes` is set, else by `_by_row`.
 
     Compiled, the choice is made when typing (the overload below), so that only the loop the
@@ -620,13 +604,13 @@ def _plants_of_rows(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints
     (one call per `env_step`, not per row): inlined, it compiled no faster than 0.7.4's
     branch (docs/envs.md, "Compile time", 0.7.5)."""
     step = _STEP_IN_GROUPS if plant_env_lanes(plant_key) else _STEP_BY_ROW
-    return step(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots, sensor_p,
-                wind_p, sim_p, ep, ap, O, rec, record)
+    return step(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p, wind_p,
+                sim_p, ep, ap, O, rec, record)
 
 
 @overload(_plants_of_rows)
-def _ol_plants_of_rows(plant_key, act_key, lo, hi, A, S, I, PCG, plant_p, waypoints, knots,
-                       sensor_p, wind_p, sim_p, ep, ap, O, rec, record):
+def _ol_plants_of_rows(plant_key, act_key, lo, hi, A, S, I, plant_p, waypoints, knots, sensor_p,
+                       wind_p, sim_p, ep, ap, O, rec, record):
     if not isinstance(plant_key, types.StringLiteral):
         return None
     return _STEP_IN_GROUPS if plant_env_lanes(plant_key.literal_value) else _STEP_BY_ROW

@@ -4,12 +4,10 @@ The six configuration outputs q = [x, y, z, phi, theta, psi] are measured with a
 (eqs. (40)-(41)); their rates are either taken from the true state (a perfect sensor), or
 estimated from the noisy measurements by a Tustin-discretised dirty derivative s/(tau_v s + 1)
 followed by a saturation (the paper's "first order filter and saturation"), or by a raw backward
-difference. The noise is drawn inside the compiled loop from the run's own stream
-(`draw_sample`, one control step at a time): numpy's PCG64 and ziggurat reproduced on the
-Generator's state (`quadctl.sensors.lanerng`), or numba's Generator methods, which use numpy's
-algorithms; either way the stream is bit for bit the one `draw_noise` draws in bulk from
-``default_rng(seed)``, and a run's noise depends on its seed alone, not on how the loop is
-compiled or batched.
+difference. The noise is drawn inside the compiled loop from the run's own
+`numpy.random.Generator` (`draw_sample`, one control step at a time): numba's Generator methods
+use numpy's algorithms, so the stream is bit for bit the one `draw_noise` draws in bulk, and a
+run's noise depends on its seed alone, not on how the loop is compiled or batched.
 """
 
 from __future__ import annotations
@@ -18,11 +16,9 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from numba import types
-from numba.extending import overload
+from quadctl._jit import get, hot, put, single
 from pydantic import Field
 
-from quadctl._jit import get, hot, put, single
 from quadctl._params import Params
 
 RATES_TRUE = 0
@@ -107,55 +103,14 @@ def draw_noise(rng: np.random.Generator, n_samples: int, sensor: SensorParams) -
     return noise
 
 
+@hot
 def draw_sample(rng, p, e):
-    """The noise E of one control step into e (6): six standard normals of the run's stream in
-    channel order, each times its standard deviation; nothing is drawn (e untouched, zero)
-    when the sensor is noise-free. Row by row, this is the stream of `draw_noise`.
-
-    `rng` is the run's stream: its numpy Generator (numba's `standard_normal()`), or (0.7.8)
-    that Generator's PCG64 state in a lane state array of `quadctl.sensors.lanerng`, drawn by
-    `lanerng.normals_stream`: the array itself for its lane 0 (`pcg_seeded([seed])`, what
-    `quadctl.simulate` hands the compiled loop), or a tuple (array, lane) (an environment's
-    row). The same bits either way; from the state a normal costs ~5 ns against numba's
-    15-18 ns."""
+    """The noise E of one control step into e (6): six standard normals from the Generator `rng`
+    in channel order, each times its standard deviation; nothing is drawn (e untouched, zero)
+    when the sensor is noise-free. Row by row, this is the stream of `draw_noise`."""
     if p[SP_NOISY] != 0.0:
-        if isinstance(rng, (np.ndarray, tuple)):
-            from quadctl.sensors.lanerng import normals_stream
-
-            P, lane = rng if isinstance(rng, tuple) else (rng, 0)
-            normals_stream(P, lane, e, 6)
-            for i in range(6):
-                e[i] = e[i] * p[SP_SIGMA + i]
-        else:
-            for i in range(6):
-                e[i] = rng.standard_normal() * p[SP_SIGMA + i]
-
-
-@overload(draw_sample)
-def _ol_draw_sample(rng, p, e):
-    from quadctl.sensors.lanerng import normals_stream
-
-    if isinstance(rng, types.Array):
-        def from_state(rng, p, e):
-            if p[SP_NOISY] != 0.0:
-                normals_stream(rng, 0, e, 6)
-                for i in range(6):
-                    e[i] = e[i] * p[SP_SIGMA + i]
-        return from_state
-
-    if isinstance(rng, types.BaseTuple):
-        def from_lane(rng, p, e):
-            if p[SP_NOISY] != 0.0:
-                normals_stream(rng[0], rng[1], e, 6)
-                for i in range(6):
-                    e[i] = e[i] * p[SP_SIGMA + i]
-        return from_lane
-
-    def from_generator(rng, p, e):
-        if p[SP_NOISY] != 0.0:
-            for i in range(6):
-                e[i] = rng.standard_normal() * p[SP_SIGMA + i]
-    return from_generator
+        for i in range(6):
+            e[i] = rng.standard_normal() * p[SP_SIGMA + i]
 
 
 @hot

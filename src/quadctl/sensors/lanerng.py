@@ -42,11 +42,6 @@ elsewhere (AMD Zen 1-3, Intel Haswell, whose gathers are slow) it compiles to sc
 `normals_block` then draws lane by lane instead: each lane's state in registers for all its rows,
 stepped by 128-bit integer arithmetic, with about half the instructions of the scalar form of
 the vector loop and 0.6 of its time (`VECTOR_DRAWS`; 0.7.6). The bits are the same either way.
-
-One stream alone is drawn the same way (`normals_stream`, 0.7.8): a single run's noise in the
-scalar loop (`quadctl.simulate` seeds lane 0 of a state array, `pcg_seeded([seed])`) and each
-environment's (`quadctl.envs`: row i is lane i % LANES of a group's array), ~5 ns a normal
-against 15-18 ns for numba's `Generator.standard_normal()`, which they took until 0.7.7.
 """
 
 from __future__ import annotations
@@ -681,53 +676,35 @@ def _normals_in_vectors(P, active, E, rows, n):
 
 
 @hot
-def _stream(ps, l, out, first, stride, rows):
-    """`rows` standard normals of lane l into out[first + stride i], i < rows, in the order of
-    its stream: the lane's state loaded once, stepped by 128-bit arithmetic
-    (`_pcg_step_wide`) in registers, and a word the ziggurat's first test does not accept
-    finished where it occurs (`_normal_rejected`, from the state stored after that word); the
-    advanced state stored back. ps is the flat view of the lane state array."""
-    hi = ps[at(PCG_STATE_HI, l)]
-    lo = ps[at(PCG_STATE_LO, l)]
-    inc_hi = ps[at(PCG_INC_HI, l)]
-    inc_lo = ps[at(PCG_INC_LO, l)]
-    for i in range(rows):
-        hi, lo = _pcg_step_wide(hi, lo, inc_hi, inc_lo)
-        x, accepted, idx, rabs = _zig_first(_pcg_output(hi, lo))
-        if not accepted:
-            ps[at(PCG_STATE_HI, l)] = hi
-            ps[at(PCG_STATE_LO, l)] = lo
-            x = _normal_rejected(ps, l)
-            hi = ps[at(PCG_STATE_HI, l)]
-            lo = ps[at(PCG_STATE_LO, l)]
-        out[first + stride * i] = x
-    ps[at(PCG_STATE_HI, l)] = hi
-    ps[at(PCG_STATE_LO, l)] = lo
-
-
-@hot
 def _normals_by_lane(P, active, E, rows, n):
     """`normals_block` lane by lane, for CPUs where the vector pass stays scalar code: each
-    active lane draws its rows in turn (`_stream`, its state in registers). The draws of a lane
-    are those of the vector passes in the same order, so the same bits."""
+    active lane's state is loaded once, steps by 128-bit arithmetic (`_pcg_step_wide`) and
+    draws its rows in registers, and a word the ziggurat's first test does not accept is
+    finished where it occurs (`_normal_rejected`, from the state stored after that word). The
+    draws of a lane are those of the vector passes in the same order, so the same bits."""
     ps = flat(P)
     es = flat(E)
     n = min(n, LANES)
     rows = min(rows, E.shape[0])
     for l in range(n):
-        if active[l]:
-            _stream(ps, l, es, l, LANES, rows)
-
-
-@hot
-def normals_stream(P, lane, out, rows):
-    """out[i] for i < rows: the next `rows` standard normals of lane `lane`'s stream in P, the
-    bits of as many ``Generator.standard_normal()`` calls of its Generator: one run's noise in
-    the scalar loop, or one environment's (`quadctl.sensors.estimation.draw_sample`, 0.7.8).
-
-    P is a lane state array (4, LANES) uint64 (C order; e.g. `pcg_seeded([seed])`, lane 0),
-    advanced in place; out is a 1-D float64 array with at least `rows` entries."""
-    _stream(flat(P), lane, out, 0, 1, rows)
+        if not active[l]:
+            continue
+        hi = ps[at(PCG_STATE_HI, l)]
+        lo = ps[at(PCG_STATE_LO, l)]
+        inc_hi = ps[at(PCG_INC_HI, l)]
+        inc_lo = ps[at(PCG_INC_LO, l)]
+        for i in range(rows):
+            hi, lo = _pcg_step_wide(hi, lo, inc_hi, inc_lo)
+            x, accepted, idx, rabs = _zig_first(_pcg_output(hi, lo))
+            if not accepted:
+                ps[at(PCG_STATE_HI, l)] = hi
+                ps[at(PCG_STATE_LO, l)] = lo
+                x = _normal_rejected(ps, l)
+                hi = ps[at(PCG_STATE_HI, l)]
+                lo = ps[at(PCG_STATE_LO, l)]
+            es[at(i, l)] = x
+        ps[at(PCG_STATE_HI, l)] = hi
+        ps[at(PCG_STATE_LO, l)] = lo
 
 
 normals_block = _normals_in_vectors if VECTOR_DRAWS else _normals_by_lane

@@ -10,7 +10,6 @@ from quadctl._blas import one_blas_thread
 from quadctl.experiments.schema import Scenario
 from quadctl.reference.smoothstep import N_REF
 from quadctl.sensors.estimation import N_MEAS, draw_noise
-from quadctl.sensors.lanerng import pcg_seeded
 from quadctl.sim import kernel
 from quadctl.sim.result import Result
 from quadctl.wind.models import WIND_SPAWN_KEY
@@ -100,8 +99,9 @@ def wind_generator(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(WIND_SPAWN_KEY,)))
 
 
-# The wind Generator handed to a run without wind: never drawn from (`kernel.draw_wind`), so one
-# for all runs and threads, instead of a new one per run (~90 us each, 0.7.8).
+# The wind Generator handed to a run without wind: never drawn from (`kernel.draw_wind` and
+# `_mission` check the scenario's wind first), so one for all runs and threads, not a new one
+# per run (~90 us each, 0.7.8).
 _NO_WIND = np.random.default_rng(0)
 
 
@@ -109,19 +109,14 @@ def run_kernel(ki: KernelInputs, seed: int, *, record: bool, outs=None, metrics,
                final_u, final_int, run=None):
     """One call of the compiled loop (`kernel.run_mission`, or `run` with its signature) for the
     run with this seed; `outs` are the six record arrays (x, ref, meas, u, internals, extra)
-    when `record` is set. Returns (status, rows).
-
-    The compiled loop draws the run's noise from the PCG64 state of ``default_rng(seed)``
-    (`pcg_seeded`, lane 0: numpy's algorithms, the same bits, a third of the time of numba's
-    Generator methods; 0.7.8); a loop run uncompiled (`run`) from the Generator itself."""
+    when `record` is set. Returns (status, rows)."""
     if outs is None:
         empty = np.zeros((0, 0))
         outs = (empty,) * 6
-    noise = np.random.default_rng(seed) if run is not None else pcg_seeded([seed])
     wind = wind_generator(seed) if ki.sim_p[kernel.SP_WIND] != 0.0 else _NO_WIND
     return (run or kernel.run_mission)(
         ki.plant_key, ki.x0, ki.plant_p, ki.waypoints, ki.knots, ki.psi_d, ki.sensor_p,
-        noise, ki.wind_p, wind, ki.ctrl_key, ki.ctrl_p,
+        np.random.default_rng(seed), ki.wind_p, wind, ki.ctrl_key, ki.ctrl_p,
         ki.ctrl_s0.copy(), ki.n_work, ki.sim_p, record, *outs, metrics, final_x, final_u,
         final_int)
 

@@ -370,11 +370,8 @@ def run_mission(plant_key, x0, plant_p, waypoints, knots, psi_d, sensor_p, rng, 
     actuator chain, after the computation delay if any, as the actuators realise it, in the
     paper's u of the controller's model whatever the controller outputs), controller
     internals and the plant's extra columns at t = k T (out_* have n_ctrl + 1 rows).
-    `metrics` (N_METRICS) is always filled. `rng` is the run's measurement noise stream (six
-    normals per control step when the sensor is noisy): its numpy Generator, or that
-    Generator's PCG64 state as a lane state array (`quadctl.sensors.lanerng.pcg_seeded`, lane
-    0; what `quadctl.simulate` passes since 0.7.8), advanced in place; the same bits either way
-    (`quadctl.sensors.estimation.draw_sample`). `wind_rng` is the wind's Generator (the
+    `metrics` (N_METRICS) is always filled. `rng` is the run's numpy Generator (the measurement
+    noise, six normals per control step when the sensor is noisy), `wind_rng` the wind's (the
     turbulence). The GIL is released, so that threads can run missions side by side
     (`quadctl.sim.batch`).
     """

@@ -1,4 +1,5 @@
-"""Source trees side by side, for the A/B benchmarks (batch_ab.py, envs_ab.py).
+"""Source trees side by side, for the A/B benchmarks (batch_ab.py, envs_ab.py, simulate_ab.py,
+env_reset_ab.py).
 
 Each measurement is a fresh Python process running a benchmark's child script with one source
 tree first on PYTHONPATH; the trees take turns, case by case and round by round, so that they
@@ -46,3 +47,23 @@ def in_turns(name: str, child: str, trees, cases, rounds: int, argv_of, show):
                 got[(c, label)] += r["runs"]
                 print(c, label, show(r["runs"]), flush=True)
     return got, versions
+
+
+def best_table(got, trees, cases, keys: dict[str, str], what: str, digits: int = 0):
+    """Print a Markdown table of the best (smallest) value of each of `keys` per case and tree,
+    and the first tree's over the last tree's; returns [(case, {label: {key: best}}, {key:
+    ratio})]. `keys` maps each run's key to its column name, `what` names the case column."""
+    base, last = trees[0][0], trees[-1][0]
+    names = " / ".join(keys.values())
+    print(f"\n| {what} | {' | '.join(f'{lb} {names}' for lb, _ in trees)} | "
+          f"{' | '.join(f'{n} ratio' for n in keys.values())} |")
+    print("|---" * (len(trees) + len(keys) + 1) + "|")
+    out = []
+    for c in cases:
+        best = {lb: {k: min(x[k] for x in got[(c, lb)]) for k in keys} for lb, _ in trees}
+        ratio = {k: best[base][k] / best[last][k] for k in keys}
+        cells = " | ".join(" / ".join(f"{best[lb][k]:.{digits}f}" for k in keys)
+                           for lb, _ in trees)
+        print(f"| {c} | {cells} | {' | '.join(f'{ratio[k]:.2f}' for k in keys)} |")
+        out.append((c, best, ratio))
+    return out

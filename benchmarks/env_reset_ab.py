@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from _ab import in_turns, parse_trees
+from _ab import best_table, in_turns, parse_trees
 
 CHILD = r"""
 import json, sys, time
@@ -56,19 +56,15 @@ def main():
         lambda c: [c, str(args.envs), str(args.repeats)],
         lambda runs: [(round(x["prepare_us_per_row"], 1), round(x["reset_ms"], 1))
                       for x in runs])
-    base, last = trees[0][0], trees[-1][0]
     rows = []
-    print(f"\n| scenario | {' | '.join(f'{lb} prepare us / reset ms' for lb, _ in trees)} | "
-          "prepare ratio | reset ratio |")
-    print("|---" * (len(trees) + 3) + "|")
-    for c in cases:
-        prep = {lb: min(x["prepare_us_per_row"] for x in got[(c, lb)]) for lb, _ in trees}
-        reset = {lb: min(x["reset_ms"] for x in got[(c, lb)]) for lb, _ in trees}
-        rp, rr = prep[base] / prep[last], reset[base] / reset[last]
-        rows.append({"scenario": c, "prepare_us_per_row": prep, "reset_ms": reset,
-                     "prepare_ratio": rp, "reset_ratio": rr})
-        cells = " | ".join(f"{prep[lb]:.1f} / {reset[lb]:.1f}" for lb, _ in trees)
-        print(f"| {c} | {cells} | {rp:.2f} | {rr:.2f} |")
+    for c, best, ratio in best_table(
+            got, trees, cases, {"prepare_us_per_row": "prepare us", "reset_ms": "reset ms"},
+            "scenario", digits=1):
+        rows.append({"scenario": c,
+                     "prepare_us_per_row": {lb: v["prepare_us_per_row"] for lb, v in best.items()},
+                     "reset_ms": {lb: v["reset_ms"] for lb, v in best.items()},
+                     "prepare_ratio": ratio["prepare_us_per_row"],
+                     "reset_ratio": ratio["reset_ms"]})
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"envs": args.envs, "versions": versions, "cases": rows,

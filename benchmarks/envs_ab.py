@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from _ab import in_turns, parse_trees
+from _ab import best_table, in_turns, parse_trees
 
 CHILD = r"""
 import json, sys, time
@@ -76,19 +76,13 @@ def main():
         "envs_ab", CHILD, trees, cases, args.rounds,
         lambda c: [c, str(args.envs), str(args.steps), str(args.repeats)],
         lambda runs: [(round(x["kernel_ns"]), round(x["api_ns"])) for x in runs])
-    base, last = trees[0][0], trees[-1][0]
     rows = []
-    print(f"\n| case | {' | '.join(f'{lb} kernel / API ns' for lb, _ in trees)} | "
-          "kernel ratio | API ratio |")
-    print("|---" * (len(trees) + 3) + "|")
-    for c in cases:
-        kern = {lb: min(x["kernel_ns"] for x in got[(c, lb)]) for lb, _ in trees}
-        api = {lb: min(x["api_ns"] for x in got[(c, lb)]) for lb, _ in trees}
-        rk, ra = kern[base] / kern[last], api[base] / api[last]
-        rows.append({"case": c, "kernel_ns_per_env_step": kern, "api_ns_per_env_step": api,
-                     "kernel_ratio": rk, "api_ratio": ra})
-        cells = " | ".join(f"{kern[lb]:.0f} / {api[lb]:.0f}" for lb, _ in trees)
-        print(f"| {c} | {cells} | {rk:.2f} | {ra:.2f} |")
+    for c, best, ratio in best_table(got, trees, cases,
+                                     {"kernel_ns": "kernel ns", "api_ns": "API ns"}, "case"):
+        rows.append({"case": c,
+                     "kernel_ns_per_env_step": {lb: v["kernel_ns"] for lb, v in best.items()},
+                     "api_ns_per_env_step": {lb: v["api_ns"] for lb, v in best.items()},
+                     "kernel_ratio": ratio["kernel_ns"], "api_ratio": ratio["api_ns"]})
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"envs": args.envs, "steps": args.steps, "versions": versions,

@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from _ab import in_turns, parse_trees
+from _ab import best_table, in_turns, parse_trees
 
 CHILD = r"""
 import json, resource, sys
@@ -70,19 +70,10 @@ def main():
         "simulate_ab", CHILD, trees, scenarios, args.rounds,
         lambda s: [s, str(args.repeats)],
         lambda runs: [(round(x["simulate_ns"]), round(x["unrecorded_ns"])) for x in runs])
-    base, last = trees[0][0], trees[-1][0]
-    rows = []
-    print(f"\n| scenario | {' | '.join(f'{lb} simulate / unrecorded ns' for lb, _ in trees)} | "
-          "simulate ratio | unrecorded ratio |")
-    print("|---" * (len(trees) + 3) + "|")
-    for s in scenarios:
-        best = {lb: {k: min(x[k] for x in got[(s, lb)]) for k in ("simulate_ns", "unrecorded_ns")}
-                for lb, _ in trees}
-        ratio = {k: best[base][k] / best[last][k] for k in ("simulate_ns", "unrecorded_ns")}
-        rows.append({"scenario": s, "ns_per_control_step": best, "ratio": ratio})
-        cells = " | ".join(f"{best[lb]['simulate_ns']:.0f} / {best[lb]['unrecorded_ns']:.0f}"
-                           for lb, _ in trees)
-        print(f"| {s} | {cells} | {ratio['simulate_ns']:.2f} | {ratio['unrecorded_ns']:.2f} |")
+    rows = [{"scenario": s, "ns_per_control_step": best, "ratio": ratio}
+            for s, best, ratio in best_table(
+                got, trees, scenarios,
+                {"simulate_ns": "simulate ns", "unrecorded_ns": "unrecorded ns"}, "scenario")]
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"repeats": args.repeats, "rounds": args.rounds, "versions": versions,

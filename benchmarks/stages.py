@@ -14,10 +14,9 @@ process:
   and the check of its result.
 
 Then the whole group (`run_lanes`, 10 s missions) in ns per vehicle-step, and that against the
-machine's ceiling for this work: the one `benchmarks/instruction_mix.py` measured on this
-machine (dgemm's rate over a vehicle-step's counted flops) if its JSON is there, else issue
-#14's figure for the machine it was written on (~1.5e8 vehicle-steps/s on the two cores, so
-~13 ns per vehicle-step on one). Writes benchmarks/stages.json.
+machine's ceiling for this work on one core (`_ceiling`): a vehicle-step's flops as
+`benchmarks/instruction_mix.py` counted them over dgemm's rate on one thread, measured in this
+run. Writes benchmarks/stages.json.
 """
 
 from __future__ import annotations
@@ -50,17 +49,16 @@ from quadctl.sim.kernel import (
 from quadctl.sim.lanes import _put_final, controller_step_lanes, run_lanes
 from quadctl.wind.models import WIND_SPAWN_KEY
 
+from _ceiling import counted_flops, dgemm_gflops
+
 HERE = Path(__file__).resolve().parent
-CEILING = 1.5e8          # vehicle-steps/s on the two cores (issue #14's machine)
 
 
-def ceiling() -> float:
-    """Vehicle-steps/s on the two cores: this machine's, from instruction_mix.json (its last
-    row's), else issue #14's."""
-    path = HERE / "instruction_mix.json"
-    if path.exists():
-        return json.loads(path.read_text())["rows"][-1]["ceiling_M_per_s_2_cores"] * 1e6
-    return CEILING
+def ceiling_ns() -> float:
+    """ns per vehicle-step on one core at the ceiling: the flops of a paper-asmc-noise
+    vehicle-step counted by instruction_mix.py over dgemm's rate on one thread, measured now
+    (`_ceiling`)."""
+    return counted_flops()[0] / dgemm_gflops(1)
 
 
 @njit(error_model=ERROR_MODEL)
@@ -260,7 +258,7 @@ def main():
               for name in (args.scenario, "paper-asmc", "paper-fl-noise", "paper-lqr-noise")}
     res = {"scenario": args.scenario, "lanes": LANES, "load": [load0, os.getloadavg()],
            "stages_ns_per_vehicle": costs, "group_ns_per_vehicle_step": groups,
-           "ceiling_ns_per_vehicle_step_one_core": 2.0 / ceiling() * 1e9}
+           "ceiling_ns_per_vehicle_step_one_core": ceiling_ns()}
     (HERE / "stages.json").write_text(json.dumps(res, indent=1))
     b, l = costs["by_lane"], costs["in_lanes"]
     print(f"{args.scenario}, {LANES} lanes, CPU ns per vehicle (load {load0[0]:.1f})\n")

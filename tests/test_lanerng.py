@@ -495,8 +495,11 @@ def test_the_lane_loop_is_vectorised():
     """The common case compiles to SIMD code: packed 32 x 32 -> 64-bit multiplies for the LCG
     and gathers for the ziggurat tables (a scalar loop has neither), wherever LLVM vectorises
     table lookups at all on this CPU (the word-to-double conversion and the acceptance test
-    are vector operations of AVX2 since 0.7.2: `_u52_to_double`, `KI_SIGNED`)."""
-    if not _llvm_vectorises_a_table_lookup():
+    are vector operations of AVX2 since 0.7.2: `_u52_to_double`, `KI_SIGNED`). On an AVX-512
+    target (`VECTOR_DRAWS`) it must be: that is the promise the choice of `normals_block`
+    rests on, even where LLVM keeps the plain probe loop scalar (AMD Zen 5, whose cost model
+    takes gathers only with enough vector work around them)."""
+    if not VECTOR_DRAWS and not _llvm_vectorises_a_table_lookup():
         pytest.skip("LLVM keeps table lookups scalar on this CPU (slow gathers)")
     @njit(error_model=ERROR_MODEL)          # not cached: numba inspects only fresh code
     def one_draw(P, active, out):

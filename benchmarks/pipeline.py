@@ -39,18 +39,24 @@ from pathlib import Path
 
 CLI = "import sys; from quadctl.cli import main; sys.exit(main())"
 
+# The batch kernel alone: `run_batch` of runs x duration s of a scenario (paper-asmc-noise by
+# default) on a number of threads (default: all), its kernels loaded first by a batch of 64
+# runs: two lane groups (a batch below `batch.MIN_GROUP` runs takes only the scalar loop, and
+# the lane loop would be loaded from the cache inside the timed batch).
 KERNEL = """
 import json, sys, time
 import quadctl
 from quadctl.sim.batch import run_batch
 runs, duration = int(sys.argv[1]), float(sys.argv[2])
-sc = quadctl.load_scenario("paper-asmc-noise", {"sim.duration": duration})
-run_batch(sc, range(4))
+name = sys.argv[3] if len(sys.argv) > 3 else "paper-asmc-noise"
+threads = int(sys.argv[4]) if len(sys.argv) > 4 else None
+sc = quadctl.load_scenario(name, {"sim.duration": duration})
+run_batch(sc, range(64), threads=threads)
 t0 = time.perf_counter()
-b = run_batch(sc, range(runs))
+b = run_batch(sc, range(runs), threads=threads)
 wall = time.perf_counter() - t0
 steps = int(((b.rows - 1).clip(min=0) * sc.sim.substeps).sum())
-print(json.dumps({"wall_s": wall, "steps": steps}))
+print(json.dumps({"wall_s": wall, "steps": steps, "Msteps_s": steps / wall / 1e6}))
 """
 
 SWEEP = """

@@ -5,9 +5,9 @@
   two threads (numpy's BLAS, 3000 x 3000, best of 3), and the ceiling #14 defines from it
   (`_ceiling`): the two-thread dgemm rate over the floating-point work of one vehicle-step, as
   `instruction_mix.py` last counted it (`instruction_mix.json`, paper-asmc-noise);
-- batch throughput (`run_batch`, 512 runs of 10 s, a fresh process per scenario, kernels loaded
-  first): paper-asmc, paper-fl and paper-asmc-noise on two threads, wall M vehicle-steps/s,
-  and on one thread, for the scaling from one core to two;
+- batch throughput (`run_batch`, 512 runs of 10 s, a fresh process per scenario running
+  `pipeline.KERNEL`, kernels loaded first): paper-asmc, paper-fl and paper-asmc-noise on two
+  threads, wall M vehicle-steps/s, and on one thread, for the scaling from one core to two;
 - the kernel alone for 1000 noisy 45 s missions (`run_batch`, paper-asmc-noise), wall s;
 - the commands end to end, as `pipeline.py` measures them: ``quadctl sweep paper-asmc-noise
   --runs 1000``, a sweep of 20000 x 5 s against its kernel (throughput ratio, peak memory),
@@ -22,36 +22,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 from _ceiling import counted_flops, dgemm_gflops, host
-from pipeline import _best, _env, measurements
-
-BATCH = r"""
-import json, sys, time
-import quadctl
-from quadctl.sim.batch import run_batch
-name, runs, duration, threads = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
-sc = quadctl.load_scenario(name, {"sim.duration": duration})
-run_batch(sc, range(64), threads=threads)
-t = time.perf_counter()
-b = run_batch(sc, range(runs), threads=threads)
-wall = time.perf_counter() - t
-steps = int(((b.rows - 1).clip(min=0) * sc.sim.substeps).sum())
-print(json.dumps({"wall_s": wall, "Msteps_s": steps / wall / 1e6}))
-"""
+from pipeline import KERNEL, _best, _env, _json, measurements
 
 SCENARIOS = ("paper-asmc", "paper-fl", "paper-asmc-noise")
 TARGET_MS = {"paper-asmc": 50.0, "paper-fl": 50.0, "paper-asmc-noise": 30.0}
-
-
-def _child(code, args, env) -> dict:
-    out = subprocess.run([sys.executable, "-c", code, *map(str, args)], env=env, check=True,
-                         capture_output=True, text=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
 
 
 def main(argv=None) -> int:
@@ -67,7 +46,7 @@ def main(argv=None) -> int:
         d = Path(tmp)
         print("warm-up", file=sys.stderr, flush=True)
         for s in SCENARIOS:
-            _child(BATCH, [s, 64, 1.0, 2], env)
+            _json(KERNEL, [64, 1.0, s, 2], env, d)
         for _, fn in measurements(quick=True).values():
             fn(env, d)
         for r in range(args.repeat):
@@ -75,8 +54,8 @@ def main(argv=None) -> int:
                                    "dgemm_gflops_2": dgemm_gflops(2)})
             for s in SCENARIOS:
                 for th in (2, 1):
-                    got[f"batch/{s}/{th}"].append(_child(BATCH, [s, 512, 10.0, th], env))
-            got["kernel_1000"].append(_child(BATCH, ["paper-asmc-noise", 1000, 45.0, 2], env))
+                    got[f"batch/{s}/{th}"].append(_json(KERNEL, [512, 10.0, s, th], env, d))
+            got["kernel_1000"].append(_json(KERNEL, [1000, 45.0, "paper-asmc-noise", 2], env, d))
             for name, (_, fn) in cmds.items():
                 got[name].append(fn(env, d))
             print(f"[{r + 1}/{args.repeat}] done", file=sys.stderr, flush=True)

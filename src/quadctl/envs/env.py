@@ -242,8 +242,9 @@ class _Core:
         seed = int(seed)
         rng = np.random.default_rng(seed)
         # The wind's Generator only when there is wind (making one and reading its addresses
-        # cost ~150 us, 3/4 of a row's start, 0.7.8); without, its addresses stay zero and are
-        # never read (`kernel.draw_wind`, `env_reset` check the scenario's wind first).
+        # cost ~30 us, half of a row's start: benchmarks/env_reset_ab.py, 0.7.8); without, its
+        # addresses stay zero and are never read (`kernel.draw_wind`, `env_reset` check the
+        # scenario's wind first).
         wind = wind_generator(seed) if self.sim_p[SK.SP_WIND] != 0.0 else None
         x0 = self.x0_nominal
         if np.any(bounds):

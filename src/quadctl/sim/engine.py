@@ -101,7 +101,7 @@ def wind_generator(seed: int) -> np.random.Generator:
 
 # The wind Generator handed to a run without wind: never drawn from (`kernel.draw_wind` and
 # `_mission` check the scenario's wind first), so one for all runs and threads, not a new one
-# per run (~90 us each, 0.7.8).
+# per run (~16 us each, 0.7.8).
 _NO_WIND = np.random.default_rng(0)
 
 

@@ -137,6 +137,13 @@ def test_outputs(swept):
     csv = pd.read_csv(d / "runs.csv")
     pd.testing.assert_frame_equal(csv, t, check_dtype=False)
     pd.testing.assert_frame_equal(pd.read_parquet(d / "runs.parquet"), t)
+    _csv_is_the_tables(d, t)
+
+
+def _csv_is_the_tables(d, table):
+    """runs.csv, joined from the chunks' texts (`sweep._write_csv`), is byte for byte the
+    table formatted whole by pandas."""
+    assert (d / "runs.csv").read_bytes() == table.to_csv(index=False).encode()
 
 
 def test_summary_percentiles(swept):
@@ -195,6 +202,8 @@ def test_interrupted_sweep_resumes_to_the_same_table(swept, tmp_path):
     assert res.chunks_run == small_plan().n_chunks - len(written)
     pd.testing.assert_frame_equal(res.table, swept.table)
     assert res.table.equals(swept.table)
+    # Formatted whole (the earlier chunks have no text from this invocation): the same file.
+    assert (out / "runs.csv").read_bytes() == (swept.directory / "runs.csv").read_bytes()
 
 
 def test_lost_chunks_and_half_written_file_are_redone(swept, tmp_path):
@@ -247,6 +256,29 @@ def test_divergence_and_invalid_draws_are_rows(tmp_path):
     s = res.summary
     assert s["invalid"] == len(bad) and s["completed"] + s["diverged"] == len(good)
     assert s["success_rate"] == s["completed"] / 8
+    _csv_is_the_tables(res.directory, t)
+
+
+def test_csv_joined_from_chunks_only_when_they_have_the_tables_columns(tmp_path):
+    """`_write_csv` joins the chunks' texts only when every chunk has one formatted with the
+    table's columns and dtypes; otherwise (a chunk missing, or formatted with other dtypes) it
+    formats the table whole. Texts that differ from the table's rows show which path ran."""
+    from quadctl.experiments.sweep import _csv_part, _write_csv
+
+    plan = plan_sweep("paper-asmc", 4, chunk_size=2)
+    table = pd.DataFrame({"run": [0, 1, 2, 3], "x": [0.1, 2.0, float("nan"), 1e-300],
+                          "status": ["completed", "a, \"quoted\" one", "", "invalid"]})
+    whole = table.to_csv(index=False)
+    parts = {0: _csv_part(table.iloc[[1, 0]]), 1: _csv_part(table.iloc[[3, 2]])}
+    _write_csv(tmp_path / "a.csv", table, plan, parts)
+    assert (tmp_path / "a.csv").read_text() == whole      # joined, each chunk sorted by run
+    fake = {c: (*parts[c][:2], "not the rows\n") for c in parts}
+    _write_csv(tmp_path / "b.csv", table, plan, fake)
+    assert (tmp_path / "b.csv").read_text() == "run,x,status\nnot the rows\nnot the rows\n"
+    _write_csv(tmp_path / "c.csv", table, plan, {0: fake[0]})          # a chunk missing
+    other = table.astype({"x": "object"})
+    _write_csv(tmp_path / "d.csv", table, plan, {0: fake[0], 1: _csv_part(other)[:2] + ("",)})
+    assert (tmp_path / "c.csv").read_text() == whole == (tmp_path / "d.csv").read_text()
 
 
 # ------------------------------------------------------------------------------------------
@@ -296,6 +328,7 @@ def test_replay_of_string_and_array_values(tmp_path):
                             "mission.start=list:[10,10,20],[9.5,10,19]"])
     res = run_sweep(plan, tmp_path / "s", progress=False, figures=True)
     t = res.table
+    _csv_is_the_tables(res.directory, t)
     assert list(t["sensor.rates"]) == ["raw", "filtered"]
     assert list(t["mission.start"]) == ["[10, 10, 20]", "[9.5, 10, 19]"]
     for i in range(2):

@@ -22,9 +22,10 @@ What a sweep does besides its runs is kept small, so that short missions run at 
 speed: a scenario is validated once per distinct set of overrides (`cached_scenario`), a chunk's
 table is built column by column from the batch's arrays (`metric_columns`, the values of
 `summary_metrics` run by run), the replay commands from the parts runs share, the chunk files
-joined as Arrow tables. The figures are drawn by a process forked at the start
-(`quadctl.plotting.render.Painter`): it imports matplotlib while the runs start and draws while
-the tables are written.
+joined as Arrow tables, and each chunk's rows formatted as CSV text as it completes, while
+other chunks fly (`runs.csv` is joined from them: `_write_csv`). The figures are drawn by a
+process forked at the start (`quadctl.plotting.render.Painter`): it imports matplotlib while the
+runs start and draws while the tables are written.
 
 Output directory::
 
@@ -663,9 +664,14 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
         bar = _progress(plan.runs, done_runs, progress, plan.name)
         t0 = time.perf_counter()
 
+        # Each chunk's rows as CSV text, formatted here while other chunks fly: `runs.csv` is
+        # then joined from them instead of formatted after the last chunk (`_write_csv`).
+        csv_parts: dict = {}
+
         def finish(c, df):
             df["replay"] = plan.replays(df["run"].tolist())
             _write_chunk(df, chunk_path(d, c))
+            csv_parts[c] = _csv_part(df)
             bar.update(len(df))
             if on_chunk is not None:
                 on_chunk(c)
@@ -689,7 +695,7 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
         table = collect(d, plan)
         summary = summarize(table, plan)
         summary["wall_seconds_this_invocation"] = seconds
-        _write_outputs(d, table, summary, plan, figures, painter)
+        _write_outputs(d, table, summary, plan, figures, painter, csv_parts)
         return SweepOutcome(directory=d, table=table, summary=summary, chunks_run=len(todo),
                             seconds=seconds)
     finally:
@@ -847,14 +853,14 @@ def summarize(table, plan: SweepPlan) -> dict:
 
 
 def _write_outputs(d: Path, table, summary: dict, plan: SweepPlan, figures: bool,
-                   painter=None) -> None:
+                   painter=None, csv_parts: dict | None = None) -> None:
     """The tables, the summary and the figures (drawn by `painter`, if given, while the tables
-    are written)."""
+    are written). `csv_parts`: chunk index -> `_csv_part` of the chunks run now (`_write_csv`)."""
     if figures and painter is not None:
         painter.send("quadctl.plotting.sweep_figures:sweep_figures", table, plan.keys,
                      d / "figures")
     _atomic(d / "runs.parquet", lambda p: table.to_parquet(p, index=False))
-    _atomic(d / "runs.csv", lambda p: table.to_csv(p, index=False))
+    _atomic(d / "runs.csv", lambda p: _write_csv(p, table, plan, csv_parts or {}))
     _atomic_text(d / "summary.json", json.dumps(_jsonable(summary), indent=2))
     if figures and painter is not None:
         painter.result()
@@ -862,6 +868,32 @@ def _write_outputs(d: Path, table, summary: dict, plan: SweepPlan, figures: bool
         from quadctl.plotting.sweep_figures import sweep_figures
 
         sweep_figures(table, plan.keys, d / "figures")
+
+
+def _csv_part(df) -> tuple:
+    """A chunk's rows as `runs.csv` holds them (`DataFrame.to_csv` without header or index,
+    sorted by run as `collect` sorts them), with the columns and dtypes they were formatted
+    with."""
+    rows = df.sort_values("run", kind="stable")
+    return tuple(df.columns), tuple(df.dtypes), rows.to_csv(index=False, header=False)
+
+
+def _write_csv(path: Path, table, plan: SweepPlan, parts: dict) -> None:
+    """`table.to_csv(path, index=False)`, the same bytes, from the chunks' `_csv_part` texts
+    when every chunk has one formatted with the table's columns and dtypes (each value is
+    formatted on its own, so a chunk's rows read the same alone as in the table; the chunks
+    hold consecutive runs, so their texts in chunk order are the table's rows in order). For
+    20000 runs of 5 s this moves ~0.8 s of formatting from after the last chunk into the time
+    the chunks fly. Otherwise (a resumed sweep's earlier chunks; chunks whose columns differ,
+    joined with nulls by `collect`) the table is formatted whole."""
+    want = (tuple(table.columns), tuple(table.dtypes))
+    if len(parts) != plan.n_chunks or any(parts[c][:2] != want for c in parts):
+        table.to_csv(path, index=False)
+        return
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        f.write(table.iloc[:0].to_csv(index=False))
+        for c in range(plan.n_chunks):
+            f.write(parts[c][2])
 
 
 def _write_chunk(df, path: Path) -> None:

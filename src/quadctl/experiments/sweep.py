@@ -704,9 +704,14 @@ def run_sweep(plan: SweepPlan, out=None, *, executor: str = "local", scheduler: 
 
 
 def _painter():
+    # pandas is imported here, before the fork: the chunks need it in this process before their
+    # first run anyway (`run_chunk`), and the painter then has it without importing it again
+    # (~0.4 s of CPU that took a core from the first chunks).
+    import pandas  # noqa: F401
+
     from quadctl.plotting.render import Painter
 
-    return Painter.start(("pandas", "quadctl.plotting.sweep_figures"))
+    return Painter.start(("quadctl.plotting.sweep_figures",))
 
 
 def _run_local(plan, todo, finish):

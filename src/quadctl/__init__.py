@@ -10,7 +10,7 @@ Example::
     result.status, result.metrics["final_position_error_m"]     # ("completed", 2.8e-06)
 """
 
-__version__ = "0.7.8"
+__version__ = "0.7.9"
 
 from quadctl.experiments.loader import ScenarioError, load_scenario, scenario_names
 from quadctl.experiments.schema import Scenario

@@ -5,6 +5,7 @@ command reports a bad run directory in one line with exit code 2."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -374,6 +375,19 @@ def test_one_layout_gives_the_same_png_pixel_for_pixel(asmc_noise, tmp_path, bui
     _plain_savefig(getattr(F, build)(asmc_noise), tmp_path / "plain.png")
     np.testing.assert_array_equal(_pixels(tmp_path / "once.png"), _pixels(tmp_path / "plain.png"))
     assert "<svg" in (tmp_path / "once.svg").read_text()[:2000]
+    # Compressed at `render.PNG_COMPRESS_LEVEL`, not the default 6: the zlib header of its
+    # first IDAT chunk (RFC 1950, FLEVEL = FLG >> 6) says 1 ("fast", levels 2-5) there.
+    assert render.PNG_COMPRESS_LEVEL == 3
+    assert _zlib_level(tmp_path / "once.png") == 1 and _zlib_level(tmp_path / "plain.png") == 2
+
+
+def _zlib_level(path) -> int:
+    """FLEVEL of the zlib stream of the first IDAT chunk of the PNG at `path`."""
+    data = Path(path).read_bytes()
+    at = data.index(b"IDAT") + 4
+    cmf, flg = data[at], data[at + 1]
+    assert cmf & 0x0F == 8 and (cmf * 256 + flg) % 31 == 0       # deflate, a valid header
+    return flg >> 6
 
 
 def test_a_batch_writes_the_figures_of_a_serial_run(asmc, fl, tmp_path):

@@ -42,6 +42,11 @@ import numpy as np
 KEY_CHUNK = "quadctl:figure-key"
 """PNG text chunk holding the hash of what a figure was drawn from (see `batch`)."""
 
+PNG_COMPRESS_LEVEL = 3
+"""zlib level of the PNGs `write_figure` writes (Pillow's and so matplotlib's default is 6). The
+pixels do not depend on it; level 6 spends about a third more time compressing than 3 for
+files about 6 % smaller (`quadctl reproduce`'s 16 figures, 0.7.9: benchmarks/RESULTS.md)."""
+
 
 # --------------------------------------------------------------------------------------------
 # One figure
@@ -89,7 +94,11 @@ def write_figure(fig, stem: Path, formats: Sequence[str], *, key: str | None = N
             for fmt in formats:
                 target = stem.with_name(stem.name + "." + fmt)
                 tmp = target.with_name("." + target.name + ".part")
-                extra = {"metadata": {KEY_CHUNK: key}} if key and fmt == "png" else {}
+                extra = {}
+                if fmt == "png":
+                    extra["pil_kwargs"] = {"compress_level": PNG_COMPRESS_LEVEL}
+                    if key:
+                        extra["metadata"] = {KEY_CHUNK: key}
                 try:
                     fig.savefig(tmp, format=fmt, dpi=style.DPI, **extra)
                     tmp.replace(target)

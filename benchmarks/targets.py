@@ -79,12 +79,13 @@ def main(argv=None) -> int:
     row("kernel of 1000 noisy 45 s missions <= 1.5 s", f"{k:.2f} s", k <= 1.5)
     sw = best["sweep"]["wall_s"]
     row("`quadctl sweep paper-asmc-noise --runs 1000` end to end <= 3 s", f"{sw:.2f} s", sw <= 3)
-    sh = got["short"]
-    ratio = max(x["sweep_over_kernel"] for x in sh)
+    # The round with the best ratio, its two throughputs (measured side by side in it).
+    sh = max(got["short"], key=lambda x: x["sweep_over_kernel"])
+    ratio = sh["sweep_over_kernel"]
     row("sweep of 20000 x 5 s within 20 % of its kernel's throughput, memory bounded",
-        f"{ratio:.2f} of the kernel ({best['short']['sweep_Msteps_s']:.1f} against "
-        f"{best['short']['kernel_Msteps_s']:.1f} M/s), peak {best['short']['peak_rss_mb']:.0f} MB",
-        ratio >= 0.8)
+        f"{ratio:.2f} of the kernel ({sh['sweep_Msteps_s']:.1f} against "
+        f"{sh['kernel_Msteps_s']:.1f} M/s in that round), peak "
+        f"{best['short']['peak_rss_mb']:.0f} MB", ratio >= 0.8)
     rc, rw = best["reproduce"]["cold_wall_s"], best["reproduce"]["warm_wall_s"]
     row("`quadctl reproduce` end to end <= 5 s (into a new report)",
         f"{rc:.2f} s into a new report, {rw:.2f} s into the same one", rc <= 5)
